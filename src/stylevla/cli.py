@@ -344,8 +344,22 @@ def review(data_dir: Path, scenario_id: str) -> None:
     default=None,
     help="Prompt template JSON (e.g. from `stylevla prompt optimize`).",
 )
+@click.option(
+    "--held-out-commands",
+    is_flag=True,
+    help="Give val and test samples style-command paraphrases that training never uses "
+    "(same splits and samples as without it: for measuring generalisation to new wording).",
+)
 def export(
-    data_dir: Path, out: Path, view, horizon, ratios, seed, include_all, template_path
+    data_dir: Path,
+    out: Path,
+    view,
+    horizon,
+    ratios,
+    seed,
+    include_all,
+    template_path,
+    held_out_commands,
 ) -> None:
     """Export instruction data (LLaVA JSON, HF datasets Parquet, LLaMA-Factory/ms-swift layout)."""
     from stylevla.export.llava import export_dataset
@@ -372,6 +386,7 @@ def export(
             include_all=include_all,
             rejects=load_rejects(data_dir),
             template=load_template(template_path) if template_path else DEFAULT_TEMPLATE,
+            held_out_eval=held_out_commands,
         )
     except ValueError as exc:
         err.print(f"[red]error:[/] {exc}")
@@ -591,14 +606,94 @@ def train(config_path: Path, overrides, deepspeed) -> None:
     Resume with resume_from_checkpoint=PATH|last. Multi-GPU:
     accelerate launch --config_file configs/accelerate/ddp.yaml -m stylevla train --config ...
     """
+    from contextlib import nullcontext
+
     from stylevla.train.cli_glue import main_train
+    from stylevla.train.config import is_compact, load_config_dict
 
     try:
-        run_dir = main_train(config_path, list(overrides), deepspeed=deepspeed)
+        compact = is_compact(load_config_dict(config_path, list(overrides)))
+        # the compact trainer reports per step; the HF Trainer draws its own bar
+        bar = _progress("train", "loss {task.fields[loss]}") if compact else nullcontext()
+        with bar as progress:
+            task = None
+
+            def on_step(step, total, logs):
+                nonlocal task
+                if task is None:
+                    task = progress.add_task("train", total=total, completed=step, loss="-")
+                loss = logs.get("loss_total")
+                progress.update(task, completed=step, loss=f"{loss:.4f}" if loss else "-")
+
+            run_dir = main_train(
+                config_path,
+                list(overrides),
+                deepspeed=deepspeed,
+                progress=on_step if compact else None,
+            )
     except (ValueError, KeyError, ImportError, FileNotFoundError) as exc:
         err.print(f"[red]error:[/] {exc}")
         sys.exit(2)
     console.print(f"run: {run_dir} (checkpoints, train_log.jsonl, train_dynamics.png)")
+
+
+@main.command()
+@click.option(
+    "--config",
+    "config_path",
+    required=True,
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Training config YAML (VLM or compact).",
+)
+@click.option(
+    "--variants",
+    required=True,
+    help="Comma-separated loss variants: ce,ce+reg,ce+reg+pikc (VLM) or reg,reg+pikc (compact).",
+)
+@click.option(
+    "--subsets",
+    default=None,
+    help="Comma-separated training-set sizes for a data-scaling study (default: all data).",
+)
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="ABLATION_DIR (default: the config's out_dir/ablation).",
+)
+@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True)
+@click.option("--limit", type=int, default=None, help="Evaluate only the first N samples.")
+@click.option("--max-tokens", type=int, default=None, help="Token budget of VLM answers.")
+@click.argument("overrides", nargs=-1)
+def ablate(config_path, variants, subsets, out, split, limit, max_tokens, overrides) -> None:
+    """Train each loss variant (× data subset) with the same seed and data order, evaluate
+    each with the harness, and write one table and figure. OVERRIDES are key=value."""
+    from stylevla.train.ablate import run_ablation
+
+    names = [v.strip() for v in variants.split(",") if v.strip()]
+    try:
+        sizes = [None] if not subsets else [int(x) for x in subsets.split(",") if x.strip()]
+    except ValueError:
+        raise click.BadParameter(
+            "expected integers, e.g. 4500,20000", param_hint="--subsets"
+        ) from None
+    try:
+        path = run_ablation(
+            config_path,
+            names,
+            sizes,
+            list(overrides),
+            out,
+            split=split,
+            limit=limit,
+            max_tokens=max_tokens,
+            on_stage=lambda msg: console.print(f"[bold]ablate:[/] {msg}"),
+        )
+    except (ValueError, KeyError, ImportError, FileNotFoundError) as exc:
+        err.print(f"[red]error:[/] {exc}")
+        sys.exit(2)
+    console.print(f"ablation: {path}")
 
 
 @main.command()

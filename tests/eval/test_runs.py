@@ -4,9 +4,7 @@ on a small real export (``tests/export`` fixtures + ``export_dataset``)."""
 from __future__ import annotations
 
 import json
-import socket
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +26,8 @@ from stylevla.export.answer import parse_answer_strict
 from stylevla.export.llava import export_dataset
 
 from ..export.conftest import build_export_data
+from ..serving import LocalServer as _Server
+from ..serving import free_port as _free_port
 
 SECRET = "sk-test-very-secret-value-0123456789"
 
@@ -191,36 +191,6 @@ def test_rescore_uses_the_raw_text(export_dir, samples, tmp_path):
 
 
 # --------------------------------------------------------------------------- serving
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-class _Server:
-    """A real uvicorn server on 127.0.0.1 in a thread."""
-
-    def __init__(self, app) -> None:
-        import uvicorn
-
-        self.port = _free_port()
-        config = uvicorn.Config(app, host="127.0.0.1", port=self.port, log_level="warning")
-        self.server = uvicorn.Server(config)
-        self.thread = threading.Thread(target=self.server.run, daemon=True)
-
-    def __enter__(self) -> str:
-        self.thread.start()
-        deadline = time.monotonic() + 20
-        while not self.server.started:
-            assert time.monotonic() < deadline, "server did not start"
-            time.sleep(0.02)
-        return f"http://127.0.0.1:{self.port}/v1"
-
-    def __exit__(self, *exc) -> None:
-        self.server.should_exit = True
-        self.thread.join(timeout=10)
-
-
 def test_served_baseline_matches_in_process(export_dir, samples, tmp_path, monkeypatch):
     import httpx
 

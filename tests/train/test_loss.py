@@ -263,7 +263,7 @@ def test_variant_configs():
     assert full.reg_weights == (2.0, 2.0, 0.5, 0.5, 0.5) and full.pikc_weight == 1.5
     assert LossConfig.from_variant("ce+reg", dt=0.1).dt == 0.1
     with pytest.raises(ValueError):
-        LossConfig.from_variant("reg")
+        LossConfig.from_variant("pikc")
     with pytest.raises(ValueError):
         LossConfig(use_ce=False, use_reg=False, use_pikc=False)
 
@@ -297,10 +297,34 @@ def test_uncertainty_off_is_plain_sum_and_reg_only_variant():
     loss, _ = loss_fn(logits, labels, pred, target)
     expected = ce_loss(logits, labels) + reg_loss(pred, target) + 1.5 * pikc_loss(pred)
     torch.testing.assert_close(loss, expected)
-    reg_only = HybridLoss(LossConfig(use_ce=False, use_pikc=False))
+    reg_only = HybridLoss(LossConfig(use_ce=False, use_pikc=False, uncertainty=False))
     loss, logs = reg_only(pred_states=pred, target_states=target)
     torch.testing.assert_close(loss, reg_loss(pred, target))
     assert logs["loss_ce"] == 0.0
+
+
+def test_regression_variants_weight_the_regression_half_alone():
+    torch.manual_seed(0)
+    pred, target = torch.randn(2, 6, 5), torch.randn(2, 6, 5)
+    current = torch.randn(2, 5)
+    reg = HybridLoss(LossConfig.from_variant("reg"))
+    assert reg.config.uses_uncertainty and not reg.config.use_ce and not reg.config.use_pikc
+    with torch.no_grad():
+        reg.uncertainty.w_reg.fill_(0.7)
+    loss, logs = reg(pred_states=pred, target_states=target)
+    expected = 0.5 * (torch.exp(torch.tensor(-0.7)) * reg_loss(pred, target) + 0.7)
+    torch.testing.assert_close(loss, expected)
+    assert logs["w_reg"] == pytest.approx(0.7) and logs["w_ce"] == 0.0
+    full = HybridLoss(LossConfig.from_variant("reg+pikc"))
+    phys = pred * 3.0 + 1.0  # physical states given directly (a residual model's output)
+    loss, logs = full(
+        pred_states=pred, target_states=target, current_state=current, pred_states_phys=phys
+    )
+    l_reg_total = reg_loss(pred, target) + 1.5 * pikc_loss(phys, current)
+    torch.testing.assert_close(loss, 0.5 * l_reg_total)
+    assert logs["loss_pikc"] == pytest.approx(pikc_loss(phys, current).item(), rel=1e-6)
+    loss.backward()
+    assert full.uncertainty.w_reg.grad is not None and full.uncertainty.w_ce.grad is None
 
 
 def test_missing_inputs_raise():

@@ -195,18 +195,16 @@ def _coerce(key: str, value: Any, hint: Any) -> Any:
     return value
 
 
-def _hints() -> dict[str, Any]:
-    return typing.get_type_hints(TrainConfig)
-
-
-def config_from_dict(data: dict[str, Any]) -> TrainConfig:
-    """A ``TrainConfig`` from a flat mapping; unknown keys and wrong types raise ``ValueError``."""
-    hints = _hints()
-    known = {f.name for f in dataclasses.fields(TrainConfig)}
+def config_from_dict(data: dict[str, Any], cls: type | None = None) -> Any:
+    """A ``cls`` (default ``TrainConfig``; any flat config dataclass) from a flat mapping;
+    unknown keys and wrong types raise ``ValueError``."""
+    cls = TrainConfig if cls is None else cls
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - known)
     if unknown:
         raise ValueError(f"unknown config key(s) {unknown}; valid keys: {sorted(known)}")
-    return TrainConfig(**{k: _coerce(k, v, hints[k]) for k, v in data.items()})
+    return cls(**{k: _coerce(k, v, hints[k]) for k, v in data.items()})
 
 
 def parse_override(item: str) -> tuple[str, Any]:
@@ -226,14 +224,11 @@ def parse_override(item: str) -> tuple[str, Any]:
     return key, value
 
 
-def load_config(
+def load_config_dict(
     path: str | os.PathLike[str] | None, overrides: list[str] | tuple[str, ...] = ()
-) -> TrainConfig:
-    """``TrainConfig`` from the YAML at ``path`` (None: defaults) plus ``key=value`` overrides.
-
-    Raises ``FileNotFoundError`` for a missing file and ``ValueError`` naming the key for an
-    unknown key, a wrong type or a value the dataclass rejects.
-    """
+) -> dict[str, Any]:
+    """The flat mapping of the YAML at ``path`` (None: empty) with ``key=value`` overrides
+    applied (``extra.KEY=V`` goes into ``extra``); ``FileNotFoundError`` for a missing file."""
     import yaml
 
     data: dict[str, Any] = {}
@@ -252,4 +247,24 @@ def load_config(
             data["extra"] = {**data["extra"], key[len("extra.") :]: value}
         else:
             data[key] = value
-    return config_from_dict(data)
+    return data
+
+
+#: ``model`` value of a compact-VLA config (``stylevla.compact.train.CompactConfig``).
+COMPACT_MODEL = "compact"
+
+
+def is_compact(data: dict[str, Any]) -> bool:
+    """Whether a config mapping describes a compact-VLA run rather than a VLM fine-tune."""
+    return data.get("model") == COMPACT_MODEL
+
+
+def load_config(
+    path: str | os.PathLike[str] | None, overrides: list[str] | tuple[str, ...] = ()
+) -> TrainConfig:
+    """``TrainConfig`` from the YAML at ``path`` (None: defaults) plus ``key=value`` overrides.
+
+    Raises ``FileNotFoundError`` for a missing file and ``ValueError`` naming the key for an
+    unknown key, a wrong type or a value the dataclass rejects.
+    """
+    return config_from_dict(load_config_dict(path, overrides))

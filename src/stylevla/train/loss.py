@@ -16,8 +16,9 @@ Design:
   learnable weights); ``"ce+reg"`` is ``L_hybrid`` with ``L_reg,total = w_regᵀ L_reg``;
   ``"ce+reg+pikc"`` adds ``w_pikc L_pikc`` to ``L_reg,total`` (``L_total``).
 
-Uncertainty weighting is applied only when CE and at least one regression term are on; with a
-single term there is nothing to balance and the term is used as is.
+Uncertainty weighting needs a regression term: with CE it balances both (``w_ce``, ``w_reg``);
+without CE (``"reg"``, ``"reg+pikc"``: models that regress directly, the compact VLA) it is the
+regression half alone, ``½ (e^{-w_reg} L_reg,total + w_reg)``; plain CE uses no weights.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ TABLE_V_REG_WEIGHTS: tuple[float, ...] = (2.0, 2.0, 0.5, 0.5, 0.5)
 TABLE_V_PIKC_WEIGHT = 1.5
 
 VARIANTS: tuple[str, ...] = ("ce", "ce+reg", "ce+reg+pikc")
+#: Variants without CE, for models that regress states directly (the compact VLA).
+REGRESSION_VARIANTS: tuple[str, ...] = ("reg", "reg+pikc")
 
 LOG_KEYS: tuple[str, ...] = (
     "loss_total",
@@ -85,15 +88,21 @@ class LossConfig:
             "ce": dict(use_ce=True, use_reg=False, use_pikc=False),
             "ce+reg": dict(use_ce=True, use_reg=True, use_pikc=False),
             "ce+reg+pikc": dict(use_ce=True, use_reg=True, use_pikc=True),
+            "reg": dict(use_ce=False, use_reg=True, use_pikc=False),
+            "reg+pikc": dict(use_ce=False, use_reg=True, use_pikc=True),
         }
         if key not in flags:
-            raise ValueError(f"unknown loss variant {variant!r}; expected one of {VARIANTS}")
+            raise ValueError(
+                f"unknown loss variant {variant!r}; expected one of "
+                f"{VARIANTS + REGRESSION_VARIANTS}"
+            )
         return replace(cls(), **{**flags[key], **overrides})
 
     @property
     def uses_uncertainty(self) -> bool:
-        """Whether the learnable log-variances are used (CE plus a regression term)."""
-        return self.uncertainty and self.use_ce and (self.use_reg or self.use_pikc)
+        """Whether the learnable log-variances are used: CE plus a regression term (both
+        ``w``), or a regression-only loss (``w_reg`` alone: its learned scale)."""
+        return self.uncertainty and (self.use_reg or self.use_pikc)
 
     @property
     def needs_head(self) -> bool:
@@ -278,6 +287,7 @@ class HybridLoss(nn.Module):
         sample_mask: Tensor | None = None,
         num_items_in_batch: int | Tensor | None = None,
         num_samples_in_batch: int | Tensor | None = None,
+        pred_states_phys: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Combine the configured terms.
 
@@ -287,7 +297,9 @@ class HybridLoss(nn.Module):
         ``sample_mask`` (B,) drops samples from REG/PIKC (e.g. ``pool_response``'s ``valid``).
         ``num_items_in_batch`` (supervised tokens) and ``num_samples_in_batch`` (samples) of the
         whole optimiser step make accumulated micro-batch losses sum to the full-batch loss;
-        with them the logged values are this micro-batch's share.
+        with them the logged values are this micro-batch's share. ``pred_states_phys``: the
+        physical predictions for PIKC when the caller has them (e.g. a residual model adds its
+        prior); otherwise ``denormalise(pred_states)``.
         """
         cfg = self.config
         l_ce = l_reg = l_pikc = None
@@ -308,7 +320,12 @@ class HybridLoss(nn.Module):
                 num_samples=num_samples_in_batch,
             )
         if cfg.use_pikc:
-            phys = self.denormalise(pred_states) if self.denormalise is not None else pred_states
+            if pred_states_phys is not None:
+                phys = pred_states_phys
+            elif self.denormalise is not None:
+                phys = self.denormalise(pred_states)
+            else:
+                phys = pred_states
             l_pikc = pikc_loss(
                 phys,
                 current_state,
@@ -329,6 +346,11 @@ class HybridLoss(nn.Module):
             loss = total_loss(l_ce, l_reg_total, self.uncertainty, const_scale=scale)
         elif l_ce is not None:
             loss = l_ce
+        elif self.uncertainty is not None:
+            batch = pred_states.shape[0]
+            scale = 1.0 if num_samples_in_batch is None else batch / num_samples_in_batch
+            w_reg = self.uncertainty.w_reg
+            loss = 0.5 * (torch.exp(-w_reg) * l_reg_total + w_reg * scale)
         else:
             loss = l_reg_total
 
@@ -342,7 +364,7 @@ class HybridLoss(nn.Module):
             "loss_reg": _f(l_reg),
             "loss_pikc": _f(l_pikc),
             "loss_reg_total": _f(l_reg_total),
-            "w_ce": _f(w.w_ce) if w is not None else 0.0,
+            "w_ce": _f(w.w_ce) if w is not None and l_ce is not None else 0.0,
             "w_reg": _f(w.w_reg) if w is not None else 0.0,
         }
         return loss, logs

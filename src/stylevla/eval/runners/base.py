@@ -4,7 +4,7 @@ Design: a runner turns an ``EvalSample`` (in-process evaluation) or OpenAI-forma
 (``stylevla serve``) into the model's raw answer text; parsing and scoring happen outside, so raw
 outputs can be re-scored without asking the model again. ``settings`` holds what identifies the
 run (sampling settings, checkpoint, endpoint) and never a secret. ``make_runner`` picks the
-implementation by the spec's prefix (``baseline:``, ``openai:``, ``hf:``). A runner may raise; the
+implementation by the spec's prefix (``baseline:``, ``openai:``, ``hf:``, ``compact:``). A runner may raise; the
 caller records the error. Runners are used from several threads at once.
 """
 
@@ -154,7 +154,8 @@ def make_runner(
       env var ``api_key_env``; ``settings``: temperature, max_tokens, timeout, max_retries,
       backoff, rate_limit, top_p, seed, system;
     - ``hf:PATH[:ADAPTER]`` a local transformers VLM, optionally with a peft LoRA adapter;
-      ``settings``: max_new_tokens, device, dtype.
+      ``settings``: max_new_tokens, device, dtype;
+    - ``compact:RUN_DIR`` a trained compact VLA (``stylevla.compact``); ``settings``: threads.
 
     Settings a runner does not know are an error (``TypeError``)."""
     prefix, sep, rest = spec.partition(":")
@@ -175,4 +176,10 @@ def make_runner(
 
         path, _, adapter = rest.partition(":")
         return HFRunner(path, adapter=adapter or None, **settings)
-    raise ValueError(f"unknown model prefix {prefix!r} in {spec!r}; use baseline:, openai: or hf:")
+    if prefix == "compact":
+        from stylevla.compact.runner import CompactRunner
+
+        return CompactRunner(rest, **settings)
+    raise ValueError(
+        f"unknown model prefix {prefix!r} in {spec!r}; use baseline:, openai:, hf: or compact:"
+    )

@@ -1,0 +1,20 @@
+# Compact StyleVLA on BEV frames: CNN + frozen MiniLM command embedding + prompt numbers,
+# trained on the CPU with the hybrid loss (REG + PIKC, learned w_reg). See docs/compact.md.
+model: compact
+export_dir: null          # set on the command line: export_dir=PATH
+view: bev
+horizon: 3.0
+out_dir: runs/compact_bev
+variant: reg+pikc         # or reg (ablation)
+image_size: 96
+lr: 2.0e-3
+w_lr: 1.0e-2
+weight_decay: 1.0e-4
+epochs: 40
+batch_size: 128
+warmup_ratio: 0.03
+seed: 0
+logging_steps: 20
+save_steps: 500
+time_limit_min: 15        # the issue's budget on a 2-core CPU; final/ is written either way
+report_to: auto

@@ -1,0 +1,125 @@
+"""The compact vision-language-action network.
+
+Design:
+- vision: four strided 3×3 convolutions (from scratch) over the frame resized to
+  ``image_size``², flattened from a 6×6 map so where things are is kept (a global pool would
+  lose the road's direction);
+- language: the frozen command embedding (``text.CommandEncoder``) through one linear layer;
+- state: the prompt's numbers (``prompt_inputs.state_vector``), standardised with statistics
+  fitted on the training split and stored as buffers (std floored, z clipped, so a feature rare
+  in training cannot blow up at test time), through a two-layer MLP;
+- action decoder: an MLP over the concatenation, predicting the T × 5 states as a residual
+  over a constant-velocity rollout in the ego frame (x = v0·t, y = 0, v = v0, a = 0,
+  heading = 0), in the units of the run's ``Normalizer`` (fitted on the residuals), so most of
+  the motion is physics and the network learns what the style and the scene change.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import Tensor, nn
+
+from stylevla.compact.prompt_inputs import STATE_DIM
+from stylevla.compact.text import TEXT_DIM
+from stylevla.kinematics import KINEMATIC_DT
+
+#: Floor of a state feature's std, and the range standardised features are clipped to: a
+#: feature (nearly) constant in training (a rare agent type, a goal flag) must not turn into a
+#: huge input when it does occur at test time.
+STD_FLOOR = 0.1
+Z_CLIP = 5.0
+
+
+@dataclass(frozen=True)
+class CompactModelConfig:
+    """Sizes of the network (saved with every checkpoint)."""
+
+    horizon_steps: int = 6
+    image_size: int = 96
+    channels: tuple[int, ...] = (16, 32, 48, 64)
+    vision_dim: int = 128
+    text_dim: int = 64
+    state_hidden: int = 256
+    hidden: int = 512
+    dropout: float = 0.1
+    state_dim: int = STATE_DIM
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["channels"] = list(self.channels)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> CompactModelConfig:
+        data = dict(data)
+        data["channels"] = tuple(data.get("channels", cls.channels))
+        return cls(**data)
+
+
+def cv_prior(current_speed: Tensor, horizon_steps: int, dt: float = KINEMATIC_DT) -> Tensor:
+    """(B, T, 5) constant-velocity rollout along the current heading, in the ego frame."""
+    t = torch.arange(1, horizon_steps + 1, device=current_speed.device, dtype=torch.float32) * dt
+    v = current_speed.float().reshape(-1, 1)
+    prior = torch.zeros(v.shape[0], horizon_steps, 5, device=v.device)
+    prior[..., 0] = v * t
+    prior[..., 2] = v.expand(-1, horizon_steps)
+    return prior
+
+
+class CompactVLA(nn.Module):
+    """Frame + command embedding + state vector → normalised residual states (B, T, 5)."""
+
+    def __init__(self, config: CompactModelConfig | None = None) -> None:
+        super().__init__()
+        self.config = cfg = config or CompactModelConfig()
+        layers: list[nn.Module] = []
+        c_in = 3
+        for c in cfg.channels:
+            layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1), nn.BatchNorm2d(c), nn.ReLU()]
+            c_in = c
+        layers += [nn.AdaptiveAvgPool2d(6), nn.Flatten()]
+        self.vision = nn.Sequential(
+            *layers, nn.Linear(c_in * 36, cfg.vision_dim), nn.ReLU(), nn.Dropout(cfg.dropout)
+        )
+        self.text = nn.Sequential(nn.Linear(TEXT_DIM, cfg.text_dim), nn.ReLU())
+        self.state = nn.Sequential(
+            nn.Linear(cfg.state_dim, cfg.state_hidden),
+            nn.ReLU(),
+            nn.Linear(cfg.state_hidden, cfg.state_hidden),
+            nn.ReLU(),
+        )
+        fused = cfg.vision_dim + cfg.text_dim + cfg.state_hidden
+        self.decoder = nn.Sequential(
+            nn.Linear(fused, cfg.hidden),
+            nn.ReLU(),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(cfg.hidden, cfg.hidden),
+            nn.ReLU(),
+            nn.Linear(cfg.hidden, cfg.horizon_steps * 5),
+        )
+        self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
+        self.register_buffer("state_std", torch.ones(cfg.state_dim))
+
+    def set_state_stats(self, mean: Tensor, std: Tensor) -> None:
+        """Standardisation of the state vector (fitted on the training split)."""
+        self.state_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.state_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(STD_FLOOR))
+
+    def forward(self, image: Tensor, text: Tensor, state: Tensor) -> Tensor:
+        """``image`` (B, 3, S, S) uint8 or float in [0, 1]; ``text`` (B, 384); ``state``
+        (B, STATE_DIM) raw. Returns the normalised residual (B, T, 5)."""
+        if image.dtype == torch.uint8:
+            image = image.float() / 255.0
+        z = torch.cat(
+            [
+                self.vision(image),
+                self.text(text.float()),
+                self.state(
+                    ((state.float() - self.state_mean) / self.state_std).clamp(-Z_CLIP, Z_CLIP)
+                ),
+            ],
+            dim=-1,
+        )
+        return self.decoder(z).reshape(-1, self.config.horizon_steps, 5)

@@ -1,0 +1,222 @@
+"""The numbers a BEV/FPV prompt carries, read back from its text as fixed-size vectors.
+
+Design: the compact model must answer exactly what every other model is asked — a prompt and
+an image, also over HTTP — so its state input is parsed from the prompt, never taken from
+export metadata. Sections are found by the template's own headers and sentences: each
+sentence with ``{placeholders}`` becomes a regular expression with one number group per
+placeholder, so a template written by the prompt optimiser parses too. The history table is
+read by the physics baselines' ``parse_history`` (one parser for it in the project).
+FPV prompts have no agents section: the agent block is then all zeros ("nobody listed").
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stylevla.dataset.instance import HISTORY_STEPS, MAX_AGENTS
+from stylevla.eval.runners.baselines import parse_history, parse_horizon
+from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
+
+_NUM = r"(?:-?\d+(?:\.\d+)?|n/a)"
+_PLACEHOLDER = re.compile(r"\\\{([A-Za-z_][A-Za-z0-9_]*)\\\}")
+
+#: Agent type groups (CommonRoad ``ObstacleType`` values); anything else is "other".
+AGENT_TYPE_GROUPS: dict[str, tuple[str, ...]] = {
+    "vehicle": ("car", "truck", "bus", "taxi", "priorityVehicle", "motorcycle", "train"),
+    "static": (
+        "parkedVehicle",
+        "constructionZone",
+        "building",
+        "pillar",
+        "median_strip",
+        "roadBoundary",
+    ),
+    "bicycle": ("bicycle",),
+    "pedestrian": ("pedestrian",),
+}
+_TYPE_INDEX = {t: i for i, g in enumerate(AGENT_TYPE_GROUPS.values()) for t in g}
+N_TYPE_GROUPS = len(AGENT_TYPE_GROUPS) + 1  # + other
+
+#: Per history row: x, y, v, a, heading, valid.
+HISTORY_FEATURES = 6
+#: Per agent: present, x, y, v, cos h, sin h, length, width, type one-hot.
+AGENT_FEATURES = 8 + N_TYPE_GROUPS
+#: Goal: x, y, distance, kind one-hot (shape, lanelet, route end), then (has, value) for
+#: time_min, time_max, v_min, v_max.
+GOAL_FEATURES = 14
+#: Length of ``state_vector``.
+STATE_DIM = HISTORY_STEPS * HISTORY_FEATURES + MAX_AGENTS * AGENT_FEATURES + GOAL_FEATURES
+_GOAL_KINDS = ("shape", "lanelet", "route_end")
+#: Positions beyond this (m) are clipped: far goals only say "keep going that way".
+GOAL_CLIP_M = 150.0
+
+
+@dataclass(frozen=True)
+class PromptInputs:
+    """What one prompt asks: its numbers, the style command and the answer horizon."""
+
+    history: np.ndarray  #: (K, 6) ``[t, x, y, v, a, heading]``, NaN where ``n/a``
+    agents: list[dict[str, float | str]] = field(default_factory=list)
+    goal: dict[str, float | str | None] = field(default_factory=dict)
+    command: str = ""
+    horizon: float = 3.0
+
+    @property
+    def current_speed(self) -> float:
+        """The ego speed now (last history row; 0 when missing)."""
+        v = float(self.history[-1, 3])
+        return v if math.isfinite(v) else 0.0
+
+
+def _sentence_regex(sentence: str) -> re.Pattern[str]:
+    """``sentence`` with each ``{name}`` as a named number group, the rest literal."""
+    escaped = re.escape(sentence)
+    return re.compile(_PLACEHOLDER.sub(lambda m: f"(?P<{m.group(1)}>{_NUM})", escaped))
+
+
+def _number(text: str | None) -> float | None:
+    if text is None or text == "n/a":
+        return None
+    return float(text)
+
+
+def _header_prefix(header: str) -> str:
+    """The literal start of a section header (up to its first placeholder or parenthesis)."""
+    return re.split(r"[({]", header, maxsplit=1)[0].strip()
+
+
+def _blocks(prompt: str) -> list[str]:
+    return [b.strip("\n") for b in prompt.split("\n\n")]
+
+
+def _find_block(blocks: list[str], header: str) -> str | None:
+    prefix = _header_prefix(header)
+    for block in blocks:
+        if prefix and block.startswith(prefix):
+            return block
+    return None
+
+
+def _parse_agents(block: str | None) -> list[dict[str, float | str]]:
+    if block is None:
+        return []
+    agents = []
+    for line in block.splitlines()[2:]:
+        parts = [p.strip() for p in line.split(",")]
+        if len(parts) != 8:
+            continue
+        try:
+            x, y, v, h, length, width = (
+                float("nan") if p == "n/a" else float(p) for p in parts[2:]
+            )
+        except ValueError:
+            continue
+        agents.append(
+            {
+                "id": parts[0],
+                "type": parts[1],
+                "x": x,
+                "y": y,
+                "v": v,
+                "heading": h,
+                "length": length,
+                "width": width,
+            }
+        )
+    return agents[:MAX_AGENTS]
+
+
+def _parse_goal(block: str | None, template: PromptTemplate) -> dict[str, float | str | None]:
+    goal: dict[str, float | str | None] = {}
+    if block is None:
+        return goal
+    for kind, sentence in (
+        ("lanelet", template.goal_lanelet),
+        ("route_end", template.goal_route_end),
+        ("shape", template.goal_shape),
+    ):
+        m = _sentence_regex(sentence).search(block)
+        if m:
+            goal.update(kind=kind, x=_number(m.group("goal_x")), y=_number(m.group("goal_y")))
+            break
+    for sentence in (
+        template.goal_time_between,
+        template.goal_time_by,
+        template.goal_time_after,
+        template.goal_speed_between,
+        template.goal_speed_min,
+        template.goal_speed_max,
+    ):
+        m = _sentence_regex(sentence).search(block)
+        if m:
+            goal.update({k: _number(v) for k, v in m.groupdict().items()})
+    return goal
+
+
+def _parse_command(block: str | None) -> str:
+    if block is None:
+        return ""
+    return " ".join(block.splitlines()[1:]).strip()
+
+
+def parse_prompt(prompt: str, template: PromptTemplate = DEFAULT_TEMPLATE) -> PromptInputs:
+    """The ``PromptInputs`` of a BEV or FPV human turn (``ValueError`` without a history)."""
+    blocks = _blocks(prompt)
+    return PromptInputs(
+        history=parse_history(prompt),
+        agents=_parse_agents(_find_block(blocks, template.agents_header)),
+        goal=_parse_goal(_find_block(blocks, template.goal_header), template),
+        command=_parse_command(_find_block(blocks, template.command_header)),
+        horizon=parse_horizon(prompt, 3.0),
+    )
+
+
+def _finite(value: float | str | None, clip: float | None = None) -> tuple[float, float]:
+    """(1, value) for a finite number (clipped to ±clip), else (0, 0)."""
+    if value is None or isinstance(value, str) or not math.isfinite(float(value)):
+        return 0.0, 0.0
+    v = float(value)
+    if clip is not None:
+        v = max(-clip, min(clip, v))
+    return 1.0, v
+
+
+def state_vector(inputs: PromptInputs) -> np.ndarray:
+    """The (``STATE_DIM``,) float32 vector of history, agents and goal (raw units; the model
+    standardises it with statistics fitted on its training split)."""
+    out = np.zeros(STATE_DIM, dtype=np.float32)
+    hist = np.asarray(inputs.history, dtype=np.float64)[-HISTORY_STEPS:]
+    offset = (HISTORY_STEPS - len(hist)) * HISTORY_FEATURES  # pad at the oldest end
+    for k, row in enumerate(hist):
+        vals = row[1:6]
+        ok = np.isfinite(vals)
+        base = offset + k * HISTORY_FEATURES
+        out[base : base + 5] = np.where(ok, vals, 0.0)
+        out[base + 5] = float(ok.all())
+    base = HISTORY_STEPS * HISTORY_FEATURES
+    for i, agent in enumerate(inputs.agents[:MAX_AGENTS]):
+        a = base + i * AGENT_FEATURES
+        h = float(agent["heading"]) if math.isfinite(float(agent["heading"])) else 0.0
+        out[a] = 1.0
+        out[a + 1] = _finite(agent["x"], 100.0)[1]
+        out[a + 2] = _finite(agent["y"], 100.0)[1]
+        out[a + 3] = _finite(agent["v"], 60.0)[1]
+        out[a + 4] = math.cos(h)
+        out[a + 5] = math.sin(h)
+        out[a + 6] = _finite(agent["length"], 30.0)[1]
+        out[a + 7] = _finite(agent["width"], 10.0)[1]
+        out[a + 8 + _TYPE_INDEX.get(str(agent["type"]), N_TYPE_GROUPS - 1)] = 1.0
+    g = base + MAX_AGENTS * AGENT_FEATURES
+    goal = inputs.goal
+    _, gx = _finite(goal.get("x"), GOAL_CLIP_M)
+    _, gy = _finite(goal.get("y"), GOAL_CLIP_M)
+    out[g : g + 3] = (gx, gy, math.hypot(gx, gy))
+    if goal.get("kind") in _GOAL_KINDS:
+        out[g + 3 + _GOAL_KINDS.index(str(goal["kind"]))] = 1.0
+    for j, key in enumerate(("time_min", "time_max", "v_min", "v_max")):
+        out[g + 6 + 2 * j : g + 8 + 2 * j] = _finite(goal.get(key), 100.0)
+    return out

@@ -1,0 +1,91 @@
+"""``compact:RUN_DIR`` — the compact VLA behind the evaluation harness and ``stylevla serve``.
+
+Design: the runner sees what every runner sees (prompt text + frame, or OpenAI chat messages)
+and answers the JSON of ``shared/DESIGN.md``; the same ``encode_inputs`` path as training turns
+them into tensors. ``predict_batch`` answers many prompts in one forward pass (benchmarks,
+bulk use). Inference runs under ``torch.inference_mode`` and a lock: torch modules are not
+meant to be called from several threads at once, and the evaluation runs runners threaded.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from stylevla.compact.data import encode_inputs, image_array, load_image
+from stylevla.compact.train import load_model, predict_physical
+from stylevla.eval.runners.base import Runner, decode_data_url, last_user_turn
+from stylevla.eval.samples import EvalSample
+from stylevla.export.answer import format_answer
+from stylevla.kinematics import KINEMATIC_DT
+
+
+class CompactRunner(Runner):
+    """A trained compact model (a RUN_DIR, its ``final/`` or a checkpoint)."""
+
+    def __init__(self, path: str | os.PathLike[str], threads: int | None = None) -> None:
+        path = Path(path)
+        self.model, self.normalizer, self.encoder = load_model(path)
+        if threads:
+            torch.set_num_threads(int(threads))
+        cfg = self.model.config
+        super().__init__(
+            f"compact:{path}",
+            {
+                "checkpoint": str(path),
+                "image_size": cfg.image_size,
+                "horizon_steps": cfg.horizon_steps,
+                "parameters": sum(p.numel() for p in self.model.parameters()),
+                "decoding": "deterministic regression (no sampling)",
+            },
+        )
+        self._lock = threading.Lock()
+
+    def predict_arrays(self, prompts: Sequence[str], images: Sequence[np.ndarray]) -> np.ndarray:
+        """(N, T, 5) physical states for prompts and frames already made ``image_array``s."""
+        batch = encode_inputs(prompts, images)
+        text = self.encoder.encode(batch.commands)
+        with self._lock, torch.inference_mode():
+            pred = predict_physical(
+                self.model,
+                self.normalizer,
+                torch.from_numpy(batch.images),
+                torch.from_numpy(text),
+                torch.from_numpy(batch.states),
+                torch.from_numpy(batch.speeds),
+            )
+        out = pred.numpy().astype(np.float64)
+        steps = self.model.config.horizon_steps
+        asked = {round(float(h) / KINEMATIC_DT) for h in batch.horizons}
+        if asked - {steps}:
+            raise ValueError(
+                f"the prompt asks for {sorted(asked)} states; this model predicts {steps}"
+            )
+        return out
+
+    def predict_batch(self, prompts: Sequence[str], images: Sequence[Any]) -> list[str]:
+        """Answer texts for prompts and PIL frames, in one forward pass."""
+        size = self.model.config.image_size
+        arrays = [image_array(im, size) for im in images]
+        return [_answer(s) for s in self.predict_arrays(prompts, arrays)]
+
+    def predict(self, sample: EvalSample) -> str:
+        image = load_image(sample.image_path, self.model.config.image_size)
+        return _answer(self.predict_arrays([sample.prompt], [image])[0])
+
+    def predict_messages(self, messages: list[dict[str, Any]]) -> str:
+        prompt, urls = last_user_turn(messages)
+        if not urls:
+            raise ValueError("the compact model needs the frame: send an image_url part")
+        return self.predict_batch([prompt], [decode_data_url(urls[0])])[0]
+
+
+def _answer(states: np.ndarray) -> str:
+    t = (np.arange(len(states)) + 1.0) * KINEMATIC_DT
+    return format_answer(np.column_stack([t, states]))

@@ -1,0 +1,444 @@
+"""Training of the compact VLA: one flat config, a plain PyTorch loop, the project's hybrid loss.
+
+Design:
+- ``CompactConfig`` is read like the VLM's ``TrainConfig`` (YAML + ``key=value`` overrides,
+  every key and type checked); ``model: compact`` in a config selects this trainer;
+- targets: the answer's (T, 5) states minus the constant-velocity prior, normalised per
+  (step, component) by the ``Normalizer`` fitted on the training split; REG on those, PIKC on
+  the physical states (prior + de-normalised prediction) from the current ego state, combined
+  by ``HybridLoss`` with the variant ``reg`` or ``reg+pikc`` (learned ``w_reg``);
+- the data order of epoch e is a permutation seeded by (seed, e) and the torch RNG is saved with
+  every checkpoint, so a resumed run takes exactly the batches and dropout masks the
+  uninterrupted one would, and ablation variants see the same data in the same order;
+- ``RUN_DIR``: ``checkpoints/checkpoint-N/`` (model, loss weights, optimiser, scheduler, RNG,
+  step), ``final/`` (what ``compact:RUN_DIR`` loads), ``train_log.jsonl`` (+ TensorBoard under
+  ``logs/``), ``train_dynamics.png``, ``normalizer.json``, ``embeddings.json``;
+- ``time_limit_min`` stops a run at a wall-clock budget and still writes ``final/`` (the
+  issue's "trained on this CPU in ≤ 15 minutes" is a setting, not a hope).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from stylevla.compact.data import CompactSplit, load_split
+from stylevla.compact.model import CompactModelConfig, CompactVLA, cv_prior
+from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
+from stylevla.dataset.store import atomic_write_json
+from stylevla.eval.metrics import per_sample_metrics
+from stylevla.kinematics import KINEMATIC_DT
+from stylevla.train.config import COMPACT_MODEL, config_from_dict, load_config_dict
+from stylevla.train.data import NORMALIZER_NAME, Normalizer
+from stylevla.train.figures import plot_train_dynamics, read_log
+from stylevla.train.loss import REGRESSION_VARIANTS, HybridLoss, LossConfig
+
+LOG_NAME = "train_log.jsonl"
+FIGURE_NAME = "train_dynamics.png"
+CONFIG_NAME = "compact_config.json"
+MODEL_FILE = "model.pt"
+MODEL_CONFIG_NAME = "model_config.json"
+FINAL_DIR = "final"
+CHECKPOINTS_DIR = "checkpoints"
+
+
+@dataclass(frozen=True)
+class CompactConfig:
+    """Every setting of one compact-VLA run (defaults: the BEV model of the issue)."""
+
+    model: str = COMPACT_MODEL
+    export_dir: str | None = None  #: EXPORT_DIR of one view (``stylevla export``)
+    view: Literal["bev", "fpv"] = "bev"
+    horizon: float = 3.0
+    out_dir: str = "runs/compact_bev"
+    variant: str = "reg+pikc"  #: ``reg`` or ``reg+pikc``
+    subset: int | None = None  #: first N training samples (data-scaling study)
+    # ---- network
+    image_size: int = 96
+    channels: tuple[int, ...] = (16, 32, 48, 64)
+    vision_dim: int = 128
+    text_dim: int = 64
+    state_hidden: int = 256
+    hidden: int = 512
+    dropout: float = 0.1
+    # ---- optimisation
+    lr: float = 2e-3
+    w_lr: float = 1e-2  #: learnable log-variance w_reg
+    weight_decay: float = 1e-4
+    epochs: float = 40.0
+    max_steps: int = -1  #: > 0 overrides ``epochs``
+    batch_size: int = 128
+    warmup_ratio: float = 0.03
+    max_grad_norm: float = 1.0
+    # ---- bookkeeping
+    seed: int = 0
+    logging_steps: int = 20
+    save_steps: int = 500
+    save_total_limit: int | None = 2
+    threads: int | None = None  #: torch CPU threads (None: torch's default)
+    time_limit_min: float | None = None  #: stop training after this wall-clock budget
+    report_to: Literal["auto", "none", "tensorboard"] = "auto"
+    resume_from_checkpoint: str | None = None  #: a ``checkpoint-N`` dir, or "last"
+    cache_dir: str | None = None  #: decoded-frame cache (default: out_dir/cache)
+
+    def __post_init__(self) -> None:
+        if self.model != COMPACT_MODEL:
+            raise ValueError(f"model must be {COMPACT_MODEL!r} for a compact run")
+        if self.variant.replace(" ", "").lower() not in REGRESSION_VARIANTS:
+            raise ValueError(f"variant must be one of {REGRESSION_VARIANTS}, got {self.variant!r}")
+        for name in ("batch_size", "logging_steps", "save_steps", "image_size"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.max_steps <= 0 and self.epochs <= 0:
+            raise ValueError("either epochs or max_steps must be > 0")
+        if self.subset is not None and self.subset <= 0:
+            raise ValueError(f"subset must be > 0 or null, got {self.subset}")
+        steps = self.horizon / KINEMATIC_DT
+        if self.horizon <= 0 or abs(steps - round(steps)) > 1e-6:
+            raise ValueError(f"horizon must be a positive multiple of {KINEMATIC_DT} s")
+
+    @property
+    def horizon_steps(self) -> int:
+        return round(self.horizon / KINEMATIC_DT)
+
+    def model_config(self) -> CompactModelConfig:
+        return CompactModelConfig(
+            horizon_steps=self.horizon_steps,
+            image_size=self.image_size,
+            channels=tuple(self.channels),
+            vision_dim=self.vision_dim,
+            text_dim=self.text_dim,
+            state_hidden=self.state_hidden,
+            hidden=self.hidden,
+            dropout=self.dropout,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["channels"] = list(self.channels)
+        return out
+
+
+def load_compact_config(path: str | os.PathLike[str] | None, overrides=()) -> CompactConfig:
+    """``CompactConfig`` from a YAML file plus ``key=value`` overrides (checked like
+    ``stylevla.train.config.load_config``)."""
+    return config_from_dict(load_config_dict(path, list(overrides)), CompactConfig)
+
+
+# --------------------------------------------------------------------------- tensors
+@dataclass
+class _Tensors:
+    images: torch.Tensor
+    text: torch.Tensor
+    states: torch.Tensor
+    prior: torch.Tensor
+    target_norm: torch.Tensor
+    target: torch.Tensor
+    current: torch.Tensor
+
+    def take(self, idx: torch.Tensor) -> _Tensors:
+        return _Tensors(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
+
+
+def _tensors(
+    split: CompactSplit, encoder: CommandEncoder, norm: Normalizer, steps: int
+) -> _Tensors:
+    b = split.inputs
+    prior = cv_prior(torch.from_numpy(b.speeds), steps)
+    target = torch.from_numpy(split.targets[:, :steps]).float()
+    return _Tensors(
+        images=torch.from_numpy(b.images),
+        text=torch.from_numpy(encoder.encode(b.commands)),
+        states=torch.from_numpy(b.states),
+        prior=prior,
+        target_norm=norm.normalize(target - prior).float(),
+        target=target,
+        current=torch.from_numpy(split.current).float(),
+    )
+
+
+def predict_physical(
+    model: CompactVLA, norm: Normalizer, images, text, states, speeds
+) -> torch.Tensor:
+    """(B, T, 5) physical states: the constant-velocity prior plus the de-normalised residual."""
+    residual = model(images, text, states)
+    prior = cv_prior(speeds, model.config.horizon_steps).to(residual.device)
+    return prior + norm.denormalize(residual).to(residual.dtype)
+
+
+# --------------------------------------------------------------------------- saving
+def save_model(
+    out: Path, model: CompactVLA, norm: Normalizer, encoder: CommandEncoder, cfg: CompactConfig
+) -> Path:
+    """Write everything ``compact:`` needs to answer into ``out`` (atomically: a temp dir,
+    then rename)."""
+    tmp = out.with_name(out.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    torch.save(model.state_dict(), tmp / MODEL_FILE)
+    atomic_write_json(tmp / MODEL_CONFIG_NAME, model.config.to_dict())
+    norm.save(tmp / NORMALIZER_NAME)
+    encoder.save(tmp / EMBEDDINGS_NAME)
+    atomic_write_json(tmp / CONFIG_NAME, cfg.to_dict())
+    shutil.rmtree(out, ignore_errors=True)
+    os.replace(tmp, out)
+    return out
+
+
+def load_model(path: str | os.PathLike[str]) -> tuple[CompactVLA, Normalizer, CommandEncoder]:
+    """The model, normaliser and embedding cache saved by ``save_model`` (``final/`` or a
+    checkpoint); a RUN_DIR means its ``final/``."""
+    path = Path(path)
+    if (path / FINAL_DIR / MODEL_FILE).is_file():
+        path = path / FINAL_DIR
+    if not (path / MODEL_FILE).is_file():
+        raise FileNotFoundError(f"{path}: no compact model ({MODEL_FILE}) found")
+    cfg = CompactModelConfig.from_dict(json.loads((path / MODEL_CONFIG_NAME).read_text()))
+    model = CompactVLA(cfg)
+    model.load_state_dict(torch.load(path / MODEL_FILE, map_location="cpu", weights_only=True))
+    model.eval()
+    return (
+        model,
+        Normalizer.load(path / NORMALIZER_NAME),
+        CommandEncoder.load(path / EMBEDDINGS_NAME),
+    )
+
+
+def _checkpoints(run_dir: Path) -> list[Path]:
+    root = run_dir / CHECKPOINTS_DIR
+    if not root.is_dir():
+        return []
+    found = [p for p in root.glob("checkpoint-*") if (p / "state.json").is_file()]
+    return sorted(found, key=lambda p: int(p.name.split("-")[1]))
+
+
+def _save_checkpoint(run_dir, step, model, loss_fn, opt, sched, norm, encoder, cfg, limit):
+    ckpt = run_dir / CHECKPOINTS_DIR / f"checkpoint-{step}"
+    save_model(ckpt, model, norm, encoder, cfg)
+    torch.save(
+        {
+            "loss": loss_fn.state_dict(),
+            "optimizer": opt.state_dict(),
+            "scheduler": sched.state_dict(),
+            "rng": torch.get_rng_state(),
+        },
+        ckpt / "trainer.pt",
+    )
+    atomic_write_json(ckpt / "state.json", {"step": step})
+    if limit is not None:
+        for old in _checkpoints(run_dir)[:-limit]:
+            shutil.rmtree(old, ignore_errors=True)
+    return ckpt
+
+
+# --------------------------------------------------------------------------- training
+def _val_metrics(model, norm, val: _Tensors | None, speeds) -> dict[str, float]:
+    if val is None:
+        return {}
+    model.eval()
+    with torch.no_grad():
+        pred = predict_physical(model, norm, val.images, val.text, val.states, speeds)
+    model.train()
+    m = per_sample_metrics(
+        pred.numpy().astype(np.float64),
+        val.target.numpy().astype(np.float64),
+        np.ones(len(pred), dtype=bool),
+        val.current.numpy().astype(np.float64),
+    )
+    return {f"val_{k}": float(np.mean(m[k])) for k in ("ade", "fde", "psr", "mr", "kce")}
+
+
+def _writer(cfg: CompactConfig, run_dir: Path):
+    report = cfg.report_to
+    if report == "none":
+        return None
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        if report == "tensorboard":
+            raise ImportError(
+                "report_to=tensorboard needs tensorboard: pip install tensorboard"
+            ) from None
+        return None
+    return SummaryWriter(str(run_dir / "logs"))
+
+
+def _resume_path(cfg: CompactConfig, run_dir: Path) -> Path | None:
+    if cfg.resume_from_checkpoint is None:
+        return None
+    if cfg.resume_from_checkpoint == "last":
+        found = _checkpoints(run_dir)
+        return found[-1] if found else None
+    path = Path(cfg.resume_from_checkpoint)
+    if not (path / "state.json").is_file():
+        raise FileNotFoundError(f"{path} is not a compact checkpoint")
+    return path
+
+
+def train_compact(
+    cfg: CompactConfig, progress: Callable[[int, int, dict[str, float]], None] | None = None
+) -> Path:
+    """Train ``cfg`` and return the run directory (``final/`` holds the model).
+
+    ``progress(step, total, last_logs)`` is called after every optimiser step."""
+    if cfg.export_dir is None:
+        raise ValueError("export_dir is not set (export_dir=PATH on the command line)")
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    run_dir = Path(cfg.out_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(run_dir / CONFIG_NAME, cfg.to_dict())
+    started = time.monotonic()
+    cache = cfg.cache_dir or str(run_dir / "cache")
+    train_split = load_split(cfg.export_dir, "train", cfg.image_size, cache).subset(cfg.subset)
+    try:
+        val_split = load_split(cfg.export_dir, "val", cfg.image_size, cache)
+    except (FileNotFoundError, ValueError):
+        val_split = None
+    steps_t = cfg.horizon_steps
+    if train_split.targets.shape[1] < steps_t:
+        raise ValueError(
+            f"the export's answers have {train_split.targets.shape[1]} states; horizon "
+            f"{cfg.horizon} s needs {steps_t}"
+        )
+
+    encoder = CommandEncoder.load(run_dir / EMBEDDINGS_NAME)
+    encoder.warm(train_split.inputs.commands + (val_split.inputs.commands if val_split else []))
+    encoder.save(run_dir / EMBEDDINGS_NAME)
+    speeds = torch.from_numpy(train_split.inputs.speeds)
+    residual = train_split.targets[:, :steps_t] - cv_prior(speeds, steps_t).numpy()
+    norm = Normalizer().fit(residual)
+    norm.save(run_dir / NORMALIZER_NAME)
+    data = _tensors(train_split, encoder, norm, steps_t)
+    val = _tensors(val_split, encoder, norm, steps_t) if val_split is not None else None
+    val_speeds = torch.from_numpy(val_split.inputs.speeds) if val_split is not None else None
+
+    torch.manual_seed(cfg.seed)
+    model = CompactVLA(cfg.model_config())
+    states = torch.from_numpy(train_split.inputs.states)
+    model.set_state_stats(states.mean(0), states.std(0))
+    loss_fn = HybridLoss(LossConfig.from_variant(cfg.variant))
+    groups = [{"params": list(model.parameters()), "lr": cfg.lr}]
+    if loss_fn.uncertainty is not None:
+        groups.append({"params": [loss_fn.uncertainty.w_reg], "lr": cfg.w_lr, "weight_decay": 0.0})
+    opt = torch.optim.AdamW(groups, weight_decay=cfg.weight_decay)
+    n = len(train_split)
+    per_epoch = max(1, math.ceil(n / cfg.batch_size))
+    total = cfg.max_steps if cfg.max_steps > 0 else max(1, math.ceil(cfg.epochs * per_epoch))
+    warmup = int(round(cfg.warmup_ratio * total))
+
+    def lr_lambda(step: int) -> float:
+        if step < warmup:
+            return (step + 1) / max(1, warmup)
+        progress_ = (step - warmup) / max(1, total - warmup)
+        return 0.5 * (1.0 + math.cos(math.pi * min(1.0, progress_)))
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda)
+    step = 0
+    log_path = run_dir / LOG_NAME
+    resume = _resume_path(cfg, run_dir)
+    if resume is not None:
+        model.load_state_dict(torch.load(resume / MODEL_FILE, weights_only=True))
+        state = torch.load(resume / "trainer.pt", weights_only=False)
+        loss_fn.load_state_dict(state["loss"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        torch.set_rng_state(state["rng"])
+        step = int(json.loads((resume / "state.json").read_text())["step"])
+        if log_path.is_file():  # the curve continues from the checkpoint, not from the crash
+            kept = [r for r in read_log(log_path) if r.get("step", 0) <= step]
+            log_path.write_text("".join(json.dumps(r) + "\n" for r in kept), encoding="utf-8")
+    elif log_path.is_file():
+        log_path.unlink()
+
+    writer = _writer(cfg, run_dir)
+    uses_ce = loss_fn.config.use_ce
+    model.train()
+    logs: dict[str, float] = {}
+    stopped_early = False
+    with log_path.open("a", encoding="utf-8") as log:
+        while step < total:
+            epoch, k = divmod(step, per_epoch)
+            perm = np.random.default_rng([cfg.seed, epoch]).permutation(n)
+            idx = torch.from_numpy(perm[k * cfg.batch_size : (k + 1) * cfg.batch_size])
+            batch = data.take(idx)
+            pred = model(batch.images, batch.text, batch.states)
+            phys = batch.prior + norm.denormalize(pred)
+            loss, logs = loss_fn(
+                pred_states=pred,
+                target_states=batch.target_norm,
+                current_state=batch.current,
+                pred_states_phys=phys,
+            )
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
+            opt.step()
+            sched.step()
+            step += 1
+            out_of_time = (
+                cfg.time_limit_min is not None
+                and time.monotonic() - started > 60.0 * cfg.time_limit_min
+            )
+            end_of_epoch = step % per_epoch == 0 or step == total or out_of_time
+            if step % cfg.logging_steps == 0 or end_of_epoch:
+                record = {"step": step, "epoch": step / per_epoch, "lr": sched.get_last_lr()[0]}
+                record.update(
+                    {k: v for k, v in logs.items() if uses_ce or k not in ("loss_ce", "w_ce")}
+                )
+                record["grad_norm"] = float(grad_norm)
+                if end_of_epoch:
+                    record.update(_val_metrics(model, norm, val, val_speeds))
+                log.write(json.dumps(record) + "\n")
+                log.flush()
+                if writer is not None:
+                    for key, value in record.items():
+                        if key != "step":
+                            writer.add_scalar(f"train/{key}", value, step)
+            if step % cfg.save_steps == 0 or step == total or out_of_time:
+                _save_checkpoint(
+                    run_dir,
+                    step,
+                    model,
+                    loss_fn,
+                    opt,
+                    sched,
+                    norm,
+                    encoder,
+                    cfg,
+                    cfg.save_total_limit,
+                )
+            if progress is not None:
+                progress(step, total, logs)
+            if out_of_time and step < total:
+                stopped_early = True
+                break
+    if writer is not None:
+        writer.close()
+    model.eval()
+    save_model(run_dir / FINAL_DIR, model, norm, encoder, cfg)
+    plot_train_dynamics(read_log(log_path), run_dir / FIGURE_NAME)
+    atomic_write_json(
+        run_dir / "run_meta.json",
+        {
+            "steps": step,
+            "planned_steps": total,
+            "stopped_early": stopped_early,
+            "train_samples": n,
+            "seconds_this_session": round(time.monotonic() - started, 1),
+            "variant": cfg.variant,
+            "torch_threads": torch.get_num_threads(),
+        },
+    )
+    return run_dir

@@ -1,0 +1,143 @@
+"""The compact VLA end to end on a small real export: training, checkpoints and resume,
+reloading, the harness in-process and over HTTP, unseen commands, and the ablation runner."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from stylevla.compact.runner import CompactRunner
+from stylevla.compact.train import load_compact_config, load_model, save_model
+from stylevla.eval.evaluate import evaluate_run
+from stylevla.eval.parse import parse_answer
+from stylevla.eval.run import load_predictions, run_predictions
+from stylevla.eval.runners import make_runner
+from stylevla.eval.samples import load_samples
+from stylevla.train.cli_glue import main_train
+from stylevla.train.figures import read_log
+
+from ..serving import LocalServer
+from .conftest import compact_overrides
+
+CONFIG = "configs/train/compact_bev.yaml"
+
+
+def test_training_lowers_the_loss_and_writes_the_run(compact_run):
+    log = read_log(compact_run / "train_log.jsonl")
+    reg = [r["loss_reg_total"] for r in log]
+    assert np.mean(reg[-2:]) < 0.7 * np.mean(reg[:2])
+    assert all("w_reg" in r and "loss_ce" not in r for r in log)
+    assert any("val_ade" in r for r in log)
+    for name in ("model.pt", "model_config.json", "normalizer.json", "embeddings.json"):
+        assert (compact_run / "final" / name).is_file()
+    assert (compact_run / "train_dynamics.png").stat().st_size > 0
+    meta = json.loads((compact_run / "run_meta.json").read_text())
+    assert meta["steps"] == 40 and not meta["stopped_early"]
+
+
+def test_saved_model_reloads_and_predicts_the_same(compact_run, compact_export, tmp_path):
+    samples = load_samples(compact_export, "test")
+    first = CompactRunner(compact_run)
+    answers = [first.predict(s) for s in samples]
+    model, norm, encoder = load_model(compact_run)
+    cfg = load_compact_config(None, [f"export_dir={compact_export}"])
+    save_model(tmp_path / "copy", model, norm, encoder, cfg)
+    again = CompactRunner(tmp_path / "copy")
+    assert [again.predict(s) for s in samples] == answers
+    last = sorted((compact_run / "checkpoints").glob("checkpoint-*"))[-1]
+    assert [CompactRunner(last).predict(s) for s in samples] == answers
+    for a in answers:
+        parsed = parse_answer(a, 3.0)
+        assert parsed.ok and parsed.states.shape == (6, 5)
+
+
+def test_resume_continues_the_same_loss_curve(compact_export, tmp_path):
+    full = tmp_path / "full"
+    opts = dict(max_steps=10, save_steps=5, logging_steps=1, save_total_limit=3)
+    main_train(CONFIG, compact_overrides(compact_export, full, **opts))
+    cut = tmp_path / "cut"
+    shutil.copytree(full, cut)
+    shutil.rmtree(cut / "final")
+    shutil.rmtree(cut / "checkpoints" / "checkpoint-10")
+    main_train(
+        CONFIG,
+        compact_overrides(compact_export, cut, resume_from_checkpoint="last", **opts),
+    )
+    a, b = read_log(full / "train_log.jsonl"), read_log(cut / "train_log.jsonl")
+    assert [r["step"] for r in b] == [r["step"] for r in a] == list(range(1, 11))
+    for ra, rb in zip(a, b, strict=True):
+        assert rb["loss_total"] == pytest.approx(ra["loss_total"], rel=1e-5, abs=1e-7)
+    # weights agree up to the CPU kernels' non-associative float sums (not bit for bit)
+    ma, _, _ = load_model(full)
+    mb, _, _ = load_model(cut)
+    for pa, pb in zip(ma.state_dict().values(), mb.state_dict().values(), strict=True):
+        torch.testing.assert_close(pa.float(), pb.float(), rtol=0, atol=2e-3)
+
+
+def test_unknown_style_word_still_gives_a_valid_trajectory(compact_run, compact_export):
+    runner = CompactRunner(compact_run)
+    sample = load_samples(compact_export, "test")[0]
+    head, _, tail = sample.prompt.partition("Style Command:\n")
+    rest = tail.split("\n", 1)[1]
+    prompt = f"{head}Style Command:\nDrive like a zorblax on a quiet Sunday.\n{rest}"
+    assert not runner.encoder.known("Drive like a zorblax on a quiet Sunday.")
+    from stylevla.eval.runners.base import sample_messages
+
+    messages = sample_messages(sample)
+    messages[-1]["content"][1]["text"] = prompt
+    parsed = parse_answer(runner.predict_messages(messages), 3.0)
+    assert parsed.ok and np.isfinite(parsed.states).all()
+    assert runner.encoder.known("Drive like a zorblax on a quiet Sunday.")
+
+
+def test_served_over_http_gives_the_in_process_metrics(compact_run, compact_export, tmp_path):
+    from stylevla.eval.serve import create_app
+
+    spec = f"compact:{compact_run}"
+    local_dir = tmp_path / "local"
+    run_predictions(compact_export, "test", make_runner(spec), local_dir)
+    with LocalServer(create_app(make_runner(spec), spec)) as url:
+        client = make_runner(f"openai:{spec}", base_url=url)
+        run_predictions(compact_export, "test", client, tmp_path / "served", concurrency=2)
+    local = evaluate_run(local_dir, compact_export, figures=False)["overall"]
+    served = evaluate_run(tmp_path / "served", compact_export, figures=False)["overall"]
+    for key in ("score", "ade", "fde", "kce", "psr_all", "mr_all", "mae_v", "mae_heading"):
+        assert served[key] == pytest.approx(local[key], rel=1e-9, abs=1e-12), key
+    raws = load_predictions(local_dir)
+    assert {k: v["raw"] for k, v in load_predictions(tmp_path / "served").items()} == {
+        k: v["raw"] for k, v in raws.items()
+    }
+
+
+def test_config_errors_are_clear(compact_export, tmp_path):
+    with pytest.raises(ValueError, match="variant"):
+        main_train(CONFIG, compact_overrides(compact_export, tmp_path, variant="ce+reg"))
+    with pytest.raises(ValueError, match="export_dir"):
+        main_train(CONFIG, [f"out_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="unknown config key"):
+        main_train(CONFIG, compact_overrides(compact_export, tmp_path, lora_r=8))
+
+
+def test_ablation_trains_each_variant_once_and_writes_one_table(compact_export, tmp_path):
+    from stylevla.train.ablate import run_ablation
+
+    overrides = compact_overrides(compact_export, tmp_path / "unused", max_steps=8, logging_steps=1)
+    report = run_ablation(CONFIG, ["reg", "reg+pikc"], [None], overrides, tmp_path / "abl")
+    text = report.read_text()
+    assert "| reg | all |" in text and "| reg+pikc | all |" in text
+    assert (tmp_path / "abl" / "ablation.png").stat().st_size > 0
+    assert (tmp_path / "abl" / "report" / "report.md").is_file()
+    data = json.loads((tmp_path / "abl" / "ablation.json").read_text())
+    assert [r["variant"] for r in data["runs"]] == ["reg", "reg+pikc"]
+    assert all(r["score"] is not None for r in data["runs"])
+    # the same seed and data order: the first logged batch loss differs only by the PIKC term
+    a = read_log(tmp_path / "abl" / "runs" / "reg" / "train_log.jsonl")[0]
+    b = read_log(tmp_path / "abl" / "runs" / "reg+pikc" / "train_log.jsonl")[0]
+    assert a["loss_reg"] == pytest.approx(b["loss_reg"], rel=1e-6)
+    stamp = (tmp_path / "abl" / "runs" / "reg" / "final" / "model.pt").stat().st_mtime_ns
+    run_ablation(CONFIG, ["reg", "reg+pikc"], [None], overrides, tmp_path / "abl")
+    assert (tmp_path / "abl" / "runs" / "reg" / "final" / "model.pt").stat().st_mtime_ns == stamp
