@@ -20,6 +20,12 @@ Design:
 
 Multi-GPU: ``accelerate launch --config_file configs/accelerate/ddp.yaml -m stylevla train
 --config CFG`` (DDP), or add ``--deepspeed configs/deepspeed/zero2.json`` (ZeRO-2).
+CPU DDP (gloo, tests / smoke runs): ``--config_file configs/accelerate/cpu_ddp.yaml``; a launch
+with ``WORLD_SIZE > 1`` on a machine without CUDA sets ``use_cpu=True`` and ``ddp_backend=gloo``
+(``distributed_cpu_arguments``). In a distributed run only the main process writes the run
+dir's shared files (normaliser, config, the tiny model), the others wait for it
+(``main_process_first``); ``run_info.json`` records ``world_size``, the distributed type and
+the backend.
 """
 
 from __future__ import annotations
@@ -52,6 +58,7 @@ from stylevla.train.models import (
     make_optimizer,
     param_groups,
     resolve_bf16,
+    resolve_model_path,
     text_hidden_size,
 )
 
@@ -179,14 +186,20 @@ class StyleVLATrainer(Trainer):
 
     def log(self, logs: dict[str, float], start_time: float | None = None) -> None:
         """Adds the loss terms (mean over the steps since the last log, all ranks) and the
-        current ``w_ce`` / ``w_reg`` to training logs."""
+        current ``w_ce`` / ``w_reg`` to training logs.
+
+        With ``average_tokens_across_devices`` (the default) each rank's terms are normalised
+        by the token / sample counts of the whole step on ALL ranks, i.e. they are that rank's
+        share: the step's value is their sum over ranks (so ``loss_total`` equals the Trainer's
+        ``loss``). Otherwise each rank's terms are its own means and are averaged."""
         if "loss" in logs:
             steps = max(1, self._steps_since_log)
             values = torch.tensor(
                 [self._term_sums[k] / steps for k in _SUMMED_KEYS], device=self.args.device
             )
             if self.args.world_size > 1:
-                values = self.accelerator.reduce(values, reduction="mean")
+                shares = self.args.average_tokens_across_devices
+                values = self.accelerator.reduce(values, reduction="sum" if shares else "mean")
             logs.update({k: float(v) for k, v in zip(_SUMMED_KEYS, values.tolist(), strict=True)})
             weights = _unwrap(self.model).stylevla_loss.uncertainty
             logs["w_ce"] = float(weights.w_ce.detach()) if weights is not None else 0.0
@@ -296,8 +309,30 @@ def attach_head_and_loss(
     return head, loss_fn
 
 
+def launched_world_size() -> int:
+    """``WORLD_SIZE`` set by the launcher (torchrun / ``accelerate launch``), 1 if unset."""
+    try:
+        return int(os.environ.get("WORLD_SIZE", "1"))
+    except ValueError:
+        return 1
+
+
+def distributed_cpu_arguments() -> dict[str, Any]:
+    """``{"use_cpu": True, "ddp_backend": "gloo"}`` for a multi-process launch without CUDA,
+    else ``{}``.
+
+    accelerate's torchrun launcher (``distributed_type: MULTI_GPU``, the only accelerate
+    launcher that starts several local processes without MPI) does not tell the workers to use
+    the CPU; without ``use_cpu`` every worker would find no accelerator, fall back to a
+    non-distributed state and train alone (world_size 1, all writing the same run dir)."""
+    if launched_world_size() > 1 and not torch.cuda.is_available():
+        return {"use_cpu": True, "ddp_backend": "gloo"}
+    return {}
+
+
 def training_arguments(cfg: TrainConfig, run_dir: Path, deepspeed: str | None = None) -> Any:
-    """``TrainingArguments`` for ``cfg`` (with ``TRAINER_ARGS_REQUIRED``)."""
+    """``TrainingArguments`` for ``cfg`` (with ``TRAINER_ARGS_REQUIRED``; gloo on the CPU for a
+    multi-process launch without CUDA, ``distributed_cpu_arguments``)."""
     report = cfg.report_to
     if report == "auto":
         report = "tensorboard" if tensorboard_available() else "none"
@@ -327,6 +362,7 @@ def training_arguments(cfg: TrainConfig, run_dir: Path, deepspeed: str | None = 
         "logging_dir": str(run_dir / "tb"),
         "ddp_find_unused_parameters": False,
         "deepspeed": deepspeed,
+        **distributed_cpu_arguments(),
         **TRAINER_ARGS_REQUIRED,
         **cfg.extra,
     }
@@ -364,12 +400,17 @@ def build_trainer(cfg: TrainConfig, deepspeed: str | None = None) -> StyleVLATra
     run_dir = Path(cfg.out_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     resume = _resolve_resume(cfg, run_dir)
-    if resume is not None and (Path(resume) / NORMALIZER_NAME).is_file():
-        normalizer = Normalizer.load(Path(resume) / NORMALIZER_NAME)
-    else:
-        normalizer = fit_normalizer(cfg.export_dir, "train")
-    normalizer.save(run_dir / NORMALIZER_NAME)
-    cfg.save(run_dir / CONFIG_NAME)
+    # first: sets up the (distributed) state, so the run dir's files are written by one process
+    args = training_arguments(cfg, run_dir, deepspeed)
+    with args.main_process_first(local=False, desc="run dir setup"):
+        if resume is not None and (Path(resume) / NORMALIZER_NAME).is_file():
+            normalizer = Normalizer.load(Path(resume) / NORMALIZER_NAME)
+        else:
+            normalizer = fit_normalizer(cfg.export_dir, "train")
+        if args.should_save:
+            normalizer.save(run_dir / NORMALIZER_NAME)
+            cfg.save(run_dir / CONFIG_NAME)
+            resolve_model_path(cfg)  # builds a tiny:<arch> model once, before the others load it
     dataset = LlavaTrajectoryDataset(cfg.export_dir, "train", normalizer, limit=cfg.subset)
     if len(dataset) == 0:
         raise ValueError(f"no training samples in {cfg.export_dir}")
@@ -377,7 +418,6 @@ def build_trainer(cfg: TrainConfig, deepspeed: str | None = None) -> StyleVLATra
     model, processor = load_model_and_processor(cfg)
     attach_head_and_loss(model, cfg, normalizer, horizon_steps)
     collator = TrajectoryCollator(processor, cfg.max_image_size, cfg.max_length)
-    args = training_arguments(cfg, run_dir, deepspeed)
     trainer = StyleVLATrainer(
         model=model,
         args=args,
@@ -413,6 +453,10 @@ def train(cfg: TrainConfig, deepspeed: str | None = None) -> Path:
             "seconds_per_step": elapsed / steps,
             "train_loss": result.training_loss,
             "world_size": trainer.args.world_size,
+            "num_processes": trainer.accelerator.num_processes,
+            "distributed_type": str(trainer.accelerator.distributed_type).split(".")[-1],
+            "backend": trainer.accelerator.state.backend,
+            "device": str(trainer.args.device),
             "report_to": trainer.args.report_to,
         }
         (run_dir / RUN_INFO_NAME).write_text(json.dumps(info, indent=1), encoding="utf-8")
@@ -435,7 +479,6 @@ def merge(checkpoint_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str
 
     from stylevla.eval.runners.hf_runner import load_vl_processor
     from stylevla.train.config import load_config
-    from stylevla.train.models import resolve_model_path
 
     ckpt = Path(checkpoint_dir)
     if not (ckpt / "adapter_config.json").is_file():

@@ -5,8 +5,10 @@ adapter on top (``PeftModel.from_pretrained``), the chat template with one image
 prompt text, greedy ``generate`` and only the new tokens decoded (special tokens skipped). Without
 torchvision a Qwen-VL processor cannot build its video processor, so when ``AutoProcessor`` fails
 the processor is assembled from the PIL image processor and the tokenizer with a small subclass
-that passes ``video_processor=None`` (``no_video_processor_class``). One generation at a time
-(a lock): a local model does not gain from parallel calls.
+that passes ``video_processor=None`` (``no_video_processor_class``; Qwen2-VL, Qwen2.5-VL and
+Qwen3-VL). A training checkpoint as the adapter also restores the vision / merger weights that
+were trained in full (``extra_trainable.pt`` next to the adapter, as ``stylevla merge`` does).
+One generation at a time (a lock): a local model does not gain from parallel calls.
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ from stylevla.eval.samples import EvalSample
 
 #: Model types whose processor can be built without a video processor.
 NO_VIDEO_ARCHS: tuple[str, ...] = ("qwen2_vl", "qwen2_5_vl", "qwen3_vl")
+#: Fully trained non-LoRA weights a training checkpoint keeps next to its adapter
+#: (``stylevla.train.trainer.EXTRA_NAME``).
+EXTRA_TRAINABLE_NAME = "extra_trainable.pt"
 
 
 @functools.cache
@@ -70,6 +75,26 @@ def load_vl_processor(path: str | os.PathLike[str]) -> Any:
     return cls(image_processor=image_processor, tokenizer=tokenizer, chat_template=template)
 
 
+def load_extra_trainable(model: Any, adapter: str | os.PathLike[str]) -> int:
+    """Copy ``adapter/extra_trainable.pt`` (vision / merger weights trained in full, keyed by
+    the peft model's parameter names) into ``model``; returns how many tensors were loaded
+    (0 without the file). An unknown name is a ``KeyError``."""
+    import torch
+
+    path = Path(adapter) / EXTRA_TRAINABLE_NAME
+    if not path.is_file():
+        return 0
+    extra = torch.load(path, map_location="cpu", weights_only=True)
+    params = dict(model.named_parameters())
+    missing = [n for n in extra if n not in params]
+    if missing:
+        raise KeyError(f"{path}: unknown parameters {missing[:3]}")
+    with torch.no_grad():
+        for name, value in extra.items():
+            params[name].copy_(value.to(params[name].device, params[name].dtype))
+    return len(extra)
+
+
 class HFRunner(Runner):
     """A local VLM decoded with ``generate`` through its LM head (greedy)."""
 
@@ -108,6 +133,7 @@ class HFRunner(Runner):
             from peft import PeftModel
 
             model = PeftModel.from_pretrained(model, str(adapter))
+            load_extra_trainable(model, adapter)
         self.model = model.to(device).eval()
         self._device = device
         self._lock = threading.Lock()
