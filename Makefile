@@ -42,8 +42,16 @@ demo: $(STAMP)
 	$(BIN)/stylevla train --config configs/train/tiny_bev.yaml export_dir=$(DEMO_DIR)/export_bev out_dir=$(DEMO_DIR)/train_tiny
 	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev --split test --max-tokens 160 --out $(DEMO_DIR)/runs/tiny-vlm \
 	  --model hf:$(DEMO_DIR)/train_tiny/tiny_model:$(DEMO_DIR)/train_tiny/final
+	$(BIN)/stylevla export $(DEMO_DIR) --out $(DEMO_DIR)/export_bev_heldout --view bev --held-out-commands
+	$(BIN)/stylevla train --config configs/train/compact_bev.yaml export_dir=$(DEMO_DIR)/export_bev \
+	  out_dir=$(DEMO_DIR)/train_compact epochs=30 batch_size=64
+	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev --split test --model compact:$(DEMO_DIR)/train_compact \
+	  --out $(DEMO_DIR)/runs/compact
+	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev_heldout --split test --model compact:$(DEMO_DIR)/train_compact \
+	  --out $(DEMO_DIR)/runs/compact-heldout-commands
 	$(BIN)/stylevla report $(DEMO_DIR)/runs/ground-truth $(DEMO_DIR)/runs/constant-velocity \
-	  $(DEMO_DIR)/runs/constant-acceleration $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/tiny-vlm --out $(DEMO_DIR)/report
+	  $(DEMO_DIR)/runs/constant-acceleration $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/tiny-vlm \
+	  $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/compact-heldout-commands --out $(DEMO_DIR)/report
 
 test: $(STAMP)
 	$(BIN)/pytest -q
@@ -56,6 +64,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_metrics.py
 	$(BIN)/python benchmarks/bench_serve.py
 	$(BIN)/python benchmarks/train_step.py
+	$(BIN)/python benchmarks/bench_compact.py
+	$(BIN)/python benchmarks/gpu_qlora.py
 
 lint: $(STAMP)
 	$(BIN)/ruff format --check src tests benchmarks

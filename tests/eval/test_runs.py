@@ -88,6 +88,20 @@ def test_ground_truth_returns_the_answer(samples):
         assert runner.predict(s) == s.answer
 
 
+def test_ground_truth_scores_one_where_its_kinematics_are_consistent(export_dir, tmp_path):
+    """The fixture's futures are exact constant-acceleration lines, so the paper's KCE of the
+    ground truth is 0 and the sanity check is exactly 1.0 in both score forms (on planner data
+    the ground truth's own KCE lowers S_consist: docs/evaluation.md)."""
+    from stylevla.eval.evaluate import evaluate_run
+
+    run_predictions(export_dir, "test", make_runner("baseline:ground-truth"), tmp_path)
+    overall = evaluate_run(tmp_path, export_dir, figures=False)["overall"]
+    assert overall["kce"] == pytest.approx(0.0, abs=0.01)  # answers are rounded to 2 decimals
+    assert overall["score"] == pytest.approx(1.0, abs=1e-3)
+    assert overall["score_table"] == pytest.approx(1.0, abs=1e-3)
+    assert overall["psr_all"] == 1.0 and overall["mr_all"] == 0.0
+
+
 @pytest.mark.parametrize("name", [b for b in BASELINES if b != "ground-truth"])
 def test_physics_baselines_parse_with_the_right_length(samples, name):
     runner = make_runner(f"baseline:{name}")

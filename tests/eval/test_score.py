@@ -215,3 +215,11 @@ def test_table3_qwen3_vl_4b_per_sample_form_can_reach_055():
     assert round(mean_score(per, valid), 2) == 0.55
     assert mean_score(per, valid) == pytest.approx(0.549197, abs=1e-6)
     assert round(table_score(agg), 2) == 0.53
+
+
+@pytest.mark.parametrize("kce", [0.0, 0.144, 0.3, 0.5, 0.9])
+def test_a_perfect_match_loses_only_its_own_kinematic_inconsistency(kce):
+    """The ground truth against itself: every term is perfect except S_consist, so the score
+    is 1 − 0.15 · 0.4 · min(1, KCE / 0.5) (0.982 at the demo's KCE of 0.144 m)."""
+    s = score_components(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, kce)["score"]
+    assert float(s) == pytest.approx(1.0 - 0.06 * min(1.0, kce / 0.5))

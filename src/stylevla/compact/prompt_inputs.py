@@ -11,6 +11,7 @@ FPV prompts have no agents section: the agent block is then all zeros ("nobody l
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass, field
@@ -72,6 +73,7 @@ class PromptInputs:
         return v if math.isfinite(v) else 0.0
 
 
+@functools.lru_cache(maxsize=256)
 def _sentence_regex(sentence: str) -> re.Pattern[str]:
     """``sentence`` with each ``{name}`` as a named number group, the rest literal."""
     escaped = re.escape(sentence)
