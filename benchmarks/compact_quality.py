@@ -1,0 +1,142 @@
+"""Compact VLA quality against the issue's targets, side by side with the physics baselines.
+
+Given a built and rendered DATA_DIR (e.g. ``stylevla build bundled synthetic:300:7`` +
+``stylevla render --views bev``), this script
+1. exports BEV instruction data twice with the same split: training paraphrases, and held-out
+   paraphrases on val/test (``--held-out-commands``);
+2. runs ``stylevla ablate`` with REG vs REG+PIKC (same seed, data and order; each run capped at
+   ``time_limit_min`` of wall clock, 15 by default) and evaluates both on the test split;
+3. evaluates the REG+PIKC model on the held-out-command test split, and the four baselines;
+4. writes one side-by-side report and prints a JSON summary with every target checked.
+
+    python benchmarks/compact_quality.py DATA_DIR [--out OUT_DIR] [--time-limit-min 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+BIN = Path(sys.executable).parent / "stylevla"
+BASELINES = ("ground-truth", "constant-velocity", "constant-acceleration", "ctra")
+
+
+def sh(*args: object) -> None:
+    cmd = [str(a) for a in args]
+    print("+", " ".join(cmd), flush=True)
+    subprocess.run(cmd, check=True)
+
+
+def overall(run_dir: Path) -> dict:
+    m = json.loads((run_dir / "metrics.json").read_text())
+    o = m["overall"]
+    adh = m.get("adherence") or {}
+    model = adh.get("model") or {}
+    gt = adh.get("ground_truth") or {}
+    contrast = (adh.get("contrast") or {}).get("overall") or {}
+    return {
+        "score": o["score"],
+        "score_table": o["score_table"],
+        "psr": o["psr_all"],
+        "mr": o["mr_all"],
+        "ade": o["ade"],
+        "fde": o["fde"],
+        "kce": o["kce"],
+        "mean_time_s": o["mean_time_s"],
+        "adherence": model.get("adherent_rate_all"),
+        "gt_adherence": gt.get("adherent_rate_all"),
+        "contrast_agreement": contrast.get("agreement_all"),
+        "contrast_cases": contrast.get("cases"),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("data_dir", type=Path)
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--time-limit-min", type=float, default=15.0)
+    ap.add_argument("overrides", nargs="*", help="key=value for the compact config")
+    args = ap.parse_args()
+    data = args.data_dir
+    out = args.out or data / "compact_quality"
+    seen, held = data / "export_bev", data / "export_bev_heldout"
+    if not (seen / "export_meta.json").is_file():
+        sh(BIN, "export", data, "--out", seen, "--view", "bev")
+    if not (held / "export_meta.json").is_file():
+        sh(BIN, "export", data, "--out", held, "--view", "bev", "--held-out-commands")
+    started = time.time()
+    sh(
+        BIN, "ablate", "--config", "configs/train/compact_bev.yaml",
+        "--variants", "reg+pikc,reg", "--out", out / "ablation",
+        f"export_dir={seen}", f"time_limit_min={args.time_limit_min}", *args.overrides,
+    )  # fmt: skip
+    main_run = out / "ablation" / "runs" / "reg+pikc"
+    runs = {
+        "compact (reg+pikc)": main_run / "eval",
+        "compact (reg)": out / "ablation/runs/reg/eval",
+    }
+    held_dir = out / "runs" / "compact-heldout-commands"
+    if not (held_dir / "metrics.json").is_file():
+        sh(
+            BIN,
+            "eval",
+            held,
+            "--split",
+            "test",
+            "--model",
+            f"compact:{main_run}",
+            "--out",
+            held_dir,
+        )
+    runs["compact (reg+pikc), held-out commands"] = held_dir
+    for b in BASELINES:
+        d = out / "runs" / b
+        if not (d / "metrics.json").is_file():
+            sh(BIN, "eval", seen, "--split", "test", "--model", f"baseline:{b}", "--out", d)
+        runs[f"baseline:{b}"] = d
+    sh(BIN, "report", *runs.values(), "--out", out / "report")
+
+    res = {name: overall(d) for name, d in runs.items()}
+    best = res["compact (reg+pikc)"]
+    gt = res["baseline:ground-truth"]
+    train_meta = json.loads((main_run / "run_meta.json").read_text())
+    export_meta = json.loads((seen / "export_meta.json").read_text())
+    summary = {
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.machine()}, {subprocess.getoutput('nproc')} cores",
+        "data_dir": str(data),
+        "samples": {k: v["samples"] for k, v in export_meta["split_report"].items()},
+        "train": train_meta,
+        "wall_s_ablation_and_evals": round(time.time() - started, 1),
+        "results": res,
+        "targets": {
+            "score>=0.85": best["score"] >= 0.85,
+            "psr>=0.80": best["psr"] >= 0.80,
+            "mr<=0.10": best["mr"] <= 0.10,
+            "kce<=gt_kce": best["kce"] <= gt["kce"],
+            "adherence_within_10_points_of_gt": (
+                best["adherence"] is not None
+                and best["gt_adherence"] is not None
+                and best["adherence"] >= best["gt_adherence"] - 0.10
+            ),
+            "contrast>=0.80": (best["contrast_agreement"] or 0.0) >= 0.80,
+            "beats_every_physics_baseline": all(
+                best["score"] > res[f"baseline:{b}"]["score"] for b in BASELINES[1:]
+            ),
+            "trained_within_15_min": train_meta["seconds_this_session"] <= 900,
+            "held_out_drop_in_score": round(
+                best["score"] - res["compact (reg+pikc), held-out commands"]["score"], 4
+            ),
+        },
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()
