@@ -77,10 +77,13 @@ def main() -> None:
     txt = torch.from_numpy(runner.encoder.encode(inputs.commands))
     st = torch.from_numpy(inputs.states)
     sp = torch.from_numpy(inputs.speeds)
+    yr = torch.from_numpy(inputs.yaw_rates)
 
     def net(n: int):
         with torch.inference_mode():
-            predict_physical(runner.model, runner.normalizer, img[:n], txt[:n], st[:n], sp[:n])
+            predict_physical(
+                runner.model, runner.normalizer, img[:n], txt[:n], st[:n], sp[:n], yr[:n]
+            )
 
     ctra = PhysicsBaseline("ctra")
     results = {"threads": {}}

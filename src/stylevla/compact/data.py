@@ -19,8 +19,15 @@ from pathlib import Path
 import numpy as np
 
 from stylevla.compact.prompt_inputs import parse_prompt, state_vector
+from stylevla.eval.runners.baselines import fit_yaw_rate
 from stylevla.eval.samples import load_samples
 from stylevla.export.answer import parse_answer_strict
+
+#: Bound of the history's fitted yaw rate used by the motion prior (rad/s): a noisy fit on a
+#: slow vehicle must not make the prior spin.
+MAX_PRIOR_YAW_RATE = 1.0
+#: Bumped when the cached arrays change meaning.
+CACHE_VERSION = 2
 
 
 def image_array(image, size: int) -> np.ndarray:
@@ -48,6 +55,7 @@ class CompactBatch:
     states: np.ndarray  #: (N, STATE_DIM) float32
     speeds: np.ndarray  #: (N,) float32 current ego speed
     horizons: np.ndarray  #: (N,) float32 asked horizon (s)
+    yaw_rates: np.ndarray  #: (N,) float32 yaw rate fitted to the history (rad/s), bounded
 
     def __len__(self) -> int:
         return len(self.commands)
@@ -62,6 +70,13 @@ def encode_inputs(prompts: Sequence[str], images: Sequence[np.ndarray]) -> Compa
         states=np.stack([state_vector(p) for p in parsed]).astype(np.float32),
         speeds=np.array([p.current_speed for p in parsed], dtype=np.float32),
         horizons=np.array([p.horizon for p in parsed], dtype=np.float32),
+        yaw_rates=np.array(
+            [
+                np.clip(fit_yaw_rate(p.history), -MAX_PRIOR_YAW_RATE, MAX_PRIOR_YAW_RATE)
+                for p in parsed
+            ],
+            dtype=np.float32,
+        ),
     )
 
 
@@ -87,7 +102,12 @@ class CompactSplit:
             ids=self.ids[:n],
             styles=self.styles[:n],
             inputs=CompactBatch(
-                b.images[:n], b.commands[:n], b.states[:n], b.speeds[:n], b.horizons[:n]
+                b.images[:n],
+                b.commands[:n],
+                b.states[:n],
+                b.speeds[:n],
+                b.horizons[:n],
+                b.yaw_rates[:n],
             ),
             targets=self.targets[:n],
             current=self.current[:n],
@@ -97,7 +117,7 @@ class CompactSplit:
 def _cache_path(cache_dir: Path, export_dir: Path, split: str, size: int) -> Path:
     meta = export_dir / "export_meta.json"
     stamp = meta.read_bytes() if meta.is_file() else str(export_dir.resolve()).encode()
-    key = hashlib.sha256(stamp + f"|{split}|{size}".encode()).hexdigest()[:16]
+    key = hashlib.sha256(stamp + f"|{split}|{size}|v{CACHE_VERSION}".encode()).hexdigest()[:16]
     return cache_dir / f"{split}-{size}-{key}.npz"
 
 
@@ -119,7 +139,12 @@ def load_split(
                 ids=list(z["ids"]),
                 styles=list(z["styles"]),
                 inputs=CompactBatch(
-                    z["images"], list(z["commands"]), z["states"], z["speeds"], z["horizons"]
+                    z["images"],
+                    list(z["commands"]),
+                    z["states"],
+                    z["speeds"],
+                    z["horizons"],
+                    z["yaw_rates"],
                 ),
                 targets=z["targets"],
                 current=z["current"],
@@ -154,6 +179,7 @@ def load_split(
             states=b.states,
             speeds=b.speeds,
             horizons=b.horizons,
+            yaw_rates=b.yaw_rates,
             targets=out.targets,
             current=out.current,
         )

@@ -9,8 +9,8 @@ Design:
   fitted on the training split and stored as buffers (std floored, z clipped, so a feature rare
   in training cannot blow up at test time), through a two-layer MLP;
 - action decoder: an MLP over the concatenation, predicting the T × 5 states as a residual
-  over a constant-velocity rollout in the ego frame (x = v0·t, y = 0, v = v0, a = 0,
-  heading = 0), in the units of the run's ``Normalizer`` (fitted on the residuals), so most of
+  over a constant speed and turn rate rollout in the ego frame (``motion_prior``: the current
+  speed, the yaw rate fitted to the history as the CTRA baseline does), in the units of the run's ``Normalizer`` (fitted on the residuals), so most of
   the motion is physics and the network learns what the style and the scene change.
 """
 
@@ -58,13 +58,24 @@ class CompactModelConfig:
         return cls(**data)
 
 
-def cv_prior(current_speed: Tensor, horizon_steps: int, dt: float = KINEMATIC_DT) -> Tensor:
-    """(B, T, 5) constant-velocity rollout along the current heading, in the ego frame."""
+def motion_prior(
+    current_speed: Tensor, yaw_rate: Tensor, horizon_steps: int, dt: float = KINEMATIC_DT
+) -> Tensor:
+    """(B, T, 5) rollout at constant speed and turn rate (CTRV) in the ego frame: the arc
+    x = v sin(ωt)/ω, y = v (1 − cos ωt)/ω, heading ωt (a straight line as ω → 0)."""
     t = torch.arange(1, horizon_steps + 1, device=current_speed.device, dtype=torch.float32) * dt
     v = current_speed.float().reshape(-1, 1)
+    w = yaw_rate.float().reshape(-1, 1).to(v.device)
+    wt = w * t
+    small = w.abs() < 1e-4
+    safe_w = torch.where(small, torch.ones_like(w), w)
+    x = torch.where(small, v * t, v * torch.sin(wt) / safe_w)
+    y = torch.where(small, 0.5 * v * w * t * t, v * (1.0 - torch.cos(wt)) / safe_w)
     prior = torch.zeros(v.shape[0], horizon_steps, 5, device=v.device)
-    prior[..., 0] = v * t
+    prior[..., 0] = x
+    prior[..., 1] = y
     prior[..., 2] = v.expand(-1, horizon_steps)
+    prior[..., 4] = torch.atan2(torch.sin(wt), torch.cos(wt))
     return prior
 
 

@@ -59,6 +59,7 @@ class CompactRunner(Runner):
                 torch.from_numpy(text),
                 torch.from_numpy(batch.states),
                 torch.from_numpy(batch.speeds),
+                torch.from_numpy(batch.yaw_rates),
             )
         out = pred.numpy().astype(np.float64)
         steps = self.model.config.horizon_steps

@@ -3,7 +3,7 @@
 Design:
 - ``CompactConfig`` is read like the VLM's ``TrainConfig`` (YAML + ``key=value`` overrides,
   every key and type checked); ``model: compact`` in a config selects this trainer;
-- targets: the answer's (T, 5) states minus the constant-velocity prior, normalised per
+- targets: the answer's (T, 5) states minus the motion prior (constant speed and turn rate), normalised per
   (step, component) by the ``Normalizer`` fitted on the training split; REG on those, PIKC on
   the physical states (prior + de-normalised prediction) from the current ego state, combined
   by ``HybridLoss`` with the variant ``reg`` or ``reg+pikc`` (learned ``w_reg``);
@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from stylevla.compact.data import CompactSplit, load_split
-from stylevla.compact.model import CompactModelConfig, CompactVLA, cv_prior
+from stylevla.compact.model import CompactModelConfig, CompactVLA, motion_prior
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
@@ -155,7 +155,7 @@ def _tensors(
     split: CompactSplit, encoder: CommandEncoder, norm: Normalizer, steps: int
 ) -> _Tensors:
     b = split.inputs
-    prior = cv_prior(torch.from_numpy(b.speeds), steps)
+    prior = motion_prior(torch.from_numpy(b.speeds), torch.from_numpy(b.yaw_rates), steps)
     target = torch.from_numpy(split.targets[:, :steps]).float()
     return _Tensors(
         images=torch.from_numpy(b.images),
@@ -169,11 +169,11 @@ def _tensors(
 
 
 def predict_physical(
-    model: CompactVLA, norm: Normalizer, images, text, states, speeds
+    model: CompactVLA, norm: Normalizer, images, text, states, speeds, yaw_rates
 ) -> torch.Tensor:
-    """(B, T, 5) physical states: the constant-velocity prior plus the de-normalised residual."""
+    """(B, T, 5) physical states: the motion prior plus the de-normalised residual."""
     residual = model(images, text, states)
-    prior = cv_prior(speeds, model.config.horizon_steps).to(residual.device)
+    prior = motion_prior(speeds, yaw_rates, model.config.horizon_steps).to(residual.device)
     return prior + norm.denormalize(residual).to(residual.dtype)
 
 
@@ -243,12 +243,12 @@ def _save_checkpoint(run_dir, step, model, loss_fn, opt, sched, norm, encoder, c
 
 
 # --------------------------------------------------------------------------- training
-def _val_metrics(model, norm, val: _Tensors | None, speeds) -> dict[str, float]:
+def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
     if val is None:
         return {}
     model.eval()
     with torch.no_grad():
-        pred = predict_physical(model, norm, val.images, val.text, val.states, speeds)
+        pred = val.prior + norm.denormalize(model(val.images, val.text, val.states))
     model.train()
     m = per_sample_metrics(
         pred.numpy().astype(np.float64),
@@ -316,13 +316,13 @@ def train_compact(
     encoder = CommandEncoder.load(run_dir / EMBEDDINGS_NAME)
     encoder.warm(train_split.inputs.commands + (val_split.inputs.commands if val_split else []))
     encoder.save(run_dir / EMBEDDINGS_NAME)
-    speeds = torch.from_numpy(train_split.inputs.speeds)
-    residual = train_split.targets[:, :steps_t] - cv_prior(speeds, steps_t).numpy()
+    b = train_split.inputs
+    prior = motion_prior(torch.from_numpy(b.speeds), torch.from_numpy(b.yaw_rates), steps_t)
+    residual = train_split.targets[:, :steps_t] - prior.numpy()
     norm = Normalizer().fit(residual)
     norm.save(run_dir / NORMALIZER_NAME)
     data = _tensors(train_split, encoder, norm, steps_t)
     val = _tensors(val_split, encoder, norm, steps_t) if val_split is not None else None
-    val_speeds = torch.from_numpy(val_split.inputs.speeds) if val_split is not None else None
 
     torch.manual_seed(cfg.seed)
     model = CompactVLA(cfg.model_config())
@@ -399,7 +399,7 @@ def train_compact(
                 )
                 record["grad_norm"] = float(grad_norm)
                 if end_of_epoch:
-                    record.update(_val_metrics(model, norm, val, val_speeds))
+                    record.update(_val_metrics(model, norm, val))
                 log.write(json.dumps(record) + "\n")
                 log.flush()
                 if writer is not None:
