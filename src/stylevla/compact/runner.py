@@ -31,7 +31,8 @@ class CompactRunner(Runner):
 
     def __init__(self, path: str | os.PathLike[str], threads: int | None = None) -> None:
         path = Path(path)
-        self.model, self.normalizer, self.encoder = load_model(path)
+        model, self.normalizer, self.encoder = load_model(path)
+        self.model = model.fused_for_inference()
         if threads:
             torch.set_num_threads(int(threads))
         cfg = self.model.config
