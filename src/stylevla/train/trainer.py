@@ -275,15 +275,9 @@ def load_extras(model: nn.Module, checkpoint: str | os.PathLike[str]) -> None:
         weights.load_state_dict(
             torch.load(ckpt / UNCERTAINTY_NAME, map_location="cpu", weights_only=True)
         )
-    if (ckpt / EXTRA_NAME).is_file():
-        extra = torch.load(ckpt / EXTRA_NAME, map_location="cpu", weights_only=True)
-        params = dict(model.named_parameters())
-        missing = [n for n in extra if n not in params]
-        if missing:
-            raise KeyError(f"{ckpt / EXTRA_NAME}: unknown parameters {missing[:3]}")
-        with torch.no_grad():
-            for name, value in extra.items():
-                params[name].copy_(value.to(params[name].device, params[name].dtype))
+    from stylevla.eval.runners.hf_runner import load_extra_trainable
+
+    load_extra_trainable(model, ckpt)  # the one loader of EXTRA_NAME, shared with the runner
 
 
 def attach_head_and_loss(
