@@ -126,7 +126,9 @@ def fit_yaw_rate(history: np.ndarray) -> float:
     ok = np.isfinite(t) & np.isfinite(h)
     if ok.sum() < 2 or np.ptp(t[ok]) <= 0:
         return 0.0
-    return float(np.polyfit(t[ok], np.unwrap(h[ok]), 1)[0])
+    tt, hh = t[ok], np.unwrap(h[ok])
+    tc = tt - tt.mean()  # closed-form least-squares slope (np.polyfit's answer, ~10× cheaper)
+    return float(np.dot(tc, hh - hh.mean()) / np.dot(tc, tc))
 
 
 def ctra(history: np.ndarray, horizon: float) -> np.ndarray:
