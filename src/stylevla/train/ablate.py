@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -72,6 +73,7 @@ def run_ablation(
     from stylevla.eval.cli_glue import runner_from_options
     from stylevla.eval.evaluate import evaluate_run
     from stylevla.eval.report import compare_runs, table_row
+    from stylevla.eval.run import run_predictions
     from stylevla.train.cli_glue import main_train
 
     say = on_stage or (lambda _msg: None)
@@ -103,8 +105,6 @@ def run_ablation(
             eval_dir = run_dir / "eval"
             if not (eval_dir / "metrics.json").is_file():
                 say(f"evaluating {name} on {split}")
-                from stylevla.eval.run import run_predictions
-
                 runner = runner_from_options(_model_spec(base, run_dir), max_tokens=max_tokens)
                 try:
                     run_predictions(export_dir, split, runner, eval_dir, limit)
@@ -112,8 +112,6 @@ def run_ablation(
                     runner.close()
                 metrics = evaluate_run(eval_dir, export_dir)
             else:
-                import json
-
                 metrics = json.loads((eval_dir / "metrics.json").read_text(encoding="utf-8"))
             eval_dirs.append(eval_dir)
             records.append(
