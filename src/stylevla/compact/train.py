@@ -64,14 +64,14 @@ class CompactConfig:
     out_dir: str = "runs/compact_bev"
     variant: str = "reg+pikc"  #: ``reg`` or ``reg+pikc``
     subset: int | None = None  #: first N training samples (data-scaling study)
-    # ---- network
-    image_size: int = 96
-    channels: tuple[int, ...] = (16, 32, 48, 64)
-    vision_dim: int = 128
-    text_dim: int = 64
-    state_hidden: int = 256
-    hidden: int = 512
-    dropout: float = 0.1
+    # ---- network (defaults: ``CompactModelConfig``, the one place they are set)
+    image_size: int = CompactModelConfig.image_size
+    channels: tuple[int, ...] = CompactModelConfig.channels
+    vision_dim: int = CompactModelConfig.vision_dim
+    text_dim: int = CompactModelConfig.text_dim
+    state_hidden: int = CompactModelConfig.state_hidden
+    hidden: int = CompactModelConfig.hidden
+    dropout: float = CompactModelConfig.dropout
     # ---- optimisation
     lr: float = 2e-3
     w_lr: float = 1e-2  #: learnable log-variance w_reg
@@ -151,9 +151,9 @@ class _Tensors:
         return _Tensors(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
 
 
-def _tensors(
-    split: CompactSplit, encoder: CommandEncoder, norm: Normalizer, steps: int
-) -> _Tensors:
+def _tensors(split: CompactSplit, encoder: CommandEncoder, steps: int) -> _Tensors:
+    """The split as tensors; ``target_norm`` is filled by ``_normalise`` once the normaliser
+    is fitted (on the training split's own residuals ``target - prior``)."""
     b = split.inputs
     prior = motion_prior(torch.from_numpy(b.speeds), torch.from_numpy(b.yaw_rates), steps)
     target = torch.from_numpy(split.targets[:, :steps]).float()
@@ -162,10 +162,15 @@ def _tensors(
         text=torch.from_numpy(encoder.encode(b.commands)),
         states=torch.from_numpy(b.states),
         prior=prior,
-        target_norm=norm.normalize(target - prior).float(),
+        target_norm=torch.empty(0),
         target=target,
         current=torch.from_numpy(split.current).float(),
     )
+
+
+def _normalise(data: _Tensors, norm: Normalizer) -> _Tensors:
+    data.target_norm = norm.normalize(data.target - data.prior).float()
+    return data
 
 
 def predict_physical(
@@ -316,13 +321,11 @@ def train_compact(
     encoder = CommandEncoder.load(run_dir / EMBEDDINGS_NAME)
     encoder.warm(train_split.inputs.commands + (val_split.inputs.commands if val_split else []))
     encoder.save(run_dir / EMBEDDINGS_NAME)
-    b = train_split.inputs
-    prior = motion_prior(torch.from_numpy(b.speeds), torch.from_numpy(b.yaw_rates), steps_t)
-    residual = train_split.targets[:, :steps_t] - prior.numpy()
-    norm = Normalizer().fit(residual)
+    data = _tensors(train_split, encoder, steps_t)
+    norm = Normalizer().fit((data.target - data.prior).numpy())
     norm.save(run_dir / NORMALIZER_NAME)
-    data = _tensors(train_split, encoder, norm, steps_t)
-    val = _tensors(val_split, encoder, norm, steps_t) if val_split is not None else None
+    data = _normalise(data, norm)
+    val = _normalise(_tensors(val_split, encoder, steps_t), norm) if val_split is not None else None
 
     torch.manual_seed(cfg.seed)
     model = CompactVLA(cfg.model_config())
