@@ -3,8 +3,8 @@ with the CTRA physics baseline answering the same prompts.
 
 Targets (issue: compact VLA): ≤ 5 ms per trajectory at batch 1 on one core, ≥ 1,000
 trajectories/s batched. Measured three ways: the network alone (prepared tensors), end to end
-from prompt text + decoded frame to the answer JSON (parse, embed — cached command —, forward,
-format), and the CTRA baseline's prompt → answer for scale. Speed does not depend on the
+from prompt text + decoded frame to the answer JSON texts (parse, embed — cached command —,
+forward, format), and the CTRA baseline's prompt → answer for scale. Speed does not depend on the
 weights: without ``--run`` a randomly initialised model of the default size is used.
 
     python benchmarks/bench_compact.py [--export data/demo/export_bev] [--run RUN_DIR]
@@ -63,9 +63,10 @@ def main() -> None:
     else:
         run = args.run
     runner = CompactRunner(run)
-    size = runner.model.config.image_size
+    mcfg = runner.model.config
+    size = mcfg.image_size
     prompts = [s.prompt for s in samples]
-    frames = [load_image(s.image_path, size) for s in samples]
+    frames = [load_image(s.image_path, size, mcfg.image_crop) for s in samples]
     runner.predict_arrays(prompts[:1], frames[:1])  # warm-up (and any unseen command)
     runner.encoder.warm(encode_inputs(prompts, []).commands)
 
@@ -73,7 +74,7 @@ def main() -> None:
     big_prompts = (prompts * reps)[: args.batch]
     big_frames = (frames * reps)[: args.batch]
     inputs = encode_inputs(big_prompts, big_frames)
-    img = torch.from_numpy(inputs.images)
+    img = torch.from_numpy(inputs.images).contiguous(memory_format=torch.channels_last)
     txt = torch.from_numpy(runner.encoder.encode(inputs.commands))
     st = torch.from_numpy(inputs.states)
     sp = torch.from_numpy(inputs.speeds)
@@ -92,12 +93,12 @@ def main() -> None:
         k = iter(range(10**9))
         one_net = _median_ms(lambda: net(1), args.repeats)
         one_e2e = _median_ms(
-            lambda: runner.predict_arrays([prompts[next(k) % len(prompts)]], [frames[0]]),  # noqa: B023
+            lambda: runner.answer_arrays([prompts[next(k) % len(prompts)]], [frames[0]]),  # noqa: B023
             args.repeats,
         )
         batch_net = _median_ms(lambda: net(args.batch), max(5, args.repeats // 20))
         batch_e2e = _median_ms(
-            lambda: runner.predict_arrays(big_prompts, big_frames), max(5, args.repeats // 20)
+            lambda: runner.answer_arrays(big_prompts, big_frames), max(5, args.repeats // 20)
         )
         results["threads"][threads] = {
             "batch1_network_ms": round(one_net, 3),

@@ -32,6 +32,9 @@ def test_training_lowers_the_loss_and_writes_the_run(compact_run):
     assert np.mean(reg[-2:]) < 0.7 * np.mean(reg[:2])
     assert all("w_reg" in r and "loss_ce" not in r for r in log)
     assert any("val_ade" in r for r in log)
+    gate = [r["loss_gate"] for r in log]  # the cruise gate (on in the shipped config) learns too
+    assert np.mean(gate[-2:]) < np.mean(gate[:2])
+    assert all(0.0 <= r["val_cruise_acc"] <= 1.0 for r in log if "val_ade" in r)
     for name in ("model.pt", "model_config.json", "normalizer.json", "embeddings.json"):
         assert (compact_run / "final" / name).is_file()
     assert (compact_run / "train_dynamics.png").stat().st_size > 0
@@ -57,7 +60,7 @@ def test_saved_model_reloads_and_predicts_the_same(compact_run, compact_export, 
 
 def test_resume_continues_the_same_loss_curve(compact_export, tmp_path):
     full = tmp_path / "full"
-    opts = dict(max_steps=10, save_steps=5, logging_steps=1, save_total_limit=3)
+    opts = dict(max_steps=10, save_steps=5, logging_steps=1, save_total_limit=3, mirror_prob=0.5)
     main_train(CONFIG, compact_overrides(compact_export, full, **opts))
     cut = tmp_path / "cut"
     shutil.copytree(full, cut)

@@ -10,9 +10,11 @@ import pytest
 from stylevla.compact.prompt_inputs import (
     AGENT_FEATURES,
     HISTORY_FEATURES,
+    MIRROR_SIGNS,
     STATE_DIM,
     parse_prompt,
     state_vector,
+    state_vectors,
 )
 from stylevla.dataset.instance import HISTORY_STEPS, MAX_AGENTS
 from stylevla.export.prompts import bev_prompt, fpv_prompt
@@ -77,3 +79,37 @@ def test_fpv_prompt_has_no_agents_and_missing_values_are_flagged(row):
 def test_a_prompt_without_history_is_an_error():
     with pytest.raises(ValueError, match="history"):
         parse_prompt("Style Command:\nDrive.")
+
+
+def test_state_vectors_of_a_batch_equal_each_prompts_vector(row):
+    other = make_row("comfort", v=3.5, a=-1.0, horizon_s=3.0)
+    prompts = [
+        parse_prompt(bev_prompt(row, "Comfort please.")),
+        parse_prompt(fpv_prompt(other, "Sporty.")),
+        parse_prompt(bev_prompt(other, "Safe.")),
+    ]
+    batch = state_vectors(prompts)
+    assert batch.shape == (3, STATE_DIM) and batch.dtype == np.float32
+    for vec, p in zip(batch, prompts, strict=True):
+        np.testing.assert_array_equal(vec, state_vector(p))
+    short = parse_prompt(bev_prompt(row, "x"))
+    short = type(short)(**{**short.__dict__, "history": short.history[-3:]})
+    mixed = state_vectors([prompts[0], short])  # histories of two lengths
+    np.testing.assert_array_equal(mixed[1], state_vector(short))
+    assert mixed[1, : (HISTORY_STEPS - 3) * HISTORY_FEATURES].tolist() == [0.0] * (
+        (HISTORY_STEPS - 3) * HISTORY_FEATURES
+    )
+
+
+def test_mirror_signs_give_the_state_vector_of_the_mirrored_scene(row):
+    hist = np.asarray(row["ego_history"], dtype=float)
+    hist[:, 2] = [0.4, 0.3, 0.2, 0.15, 0.05, 0.0]
+    hist[:, 5] = [0.05, 0.04, 0.03, 0.02, 0.01, 0.0]
+    row["ego_history"] = hist.tolist()
+    mirrored = {**row, "ego_history": (hist * [1, 1, -1, 1, 1, -1]).tolist()}
+    mirrored["agents"] = [{**a, "y": -a["y"], "heading": -a["heading"]} for a in row["agents"]]
+    mirrored["goal"] = {**row["goal"], "y": -row["goal"]["y"]}
+    vec = state_vector(parse_prompt(bev_prompt(row, "Comfort please.")))
+    want = state_vector(parse_prompt(bev_prompt(mirrored, "Comfort please.")))
+    np.testing.assert_allclose(vec * MIRROR_SIGNS, want, atol=1e-6)
+    assert (vec * MIRROR_SIGNS != vec).any()

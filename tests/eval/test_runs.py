@@ -18,6 +18,8 @@ from stylevla.eval.runners.baselines import (
     BASELINES,
     constant_acceleration,
     ctra,
+    fit_yaw_rate,
+    fit_yaw_rates,
     parse_history,
     parse_horizon,
 )
@@ -142,6 +144,25 @@ def test_constant_acceleration_and_ctra_physics():
     np.testing.assert_allclose(ca[:, 1], [4.5, 8.0, 10.5, 12.0, 12.5, 12.5], atol=1e-9)
     assert ca[-1, 3] == 0.0 and ca[-1, 4] == 0.0
     np.testing.assert_allclose(ctra(braking, 3.0)[:, 1], ca[:, 1], atol=1e-6)
+
+
+def test_yaw_rate_fit_over_a_batch_equals_the_fit_of_each_history():
+    rng = np.random.default_rng(3)
+    t = np.tile(np.arange(-5, 1) * 0.1, (200, 1))
+    omega = rng.uniform(-2, 2, 200)
+    start = rng.uniform(-np.pi, np.pi, 200)
+    h = np.angle(np.exp(1j * (start[:, None] + omega[:, None] * t)))  # wrapped to ±π
+    h[rng.random(h.shape) < 0.2] = np.nan  # missing headings are left out of the fit
+    h[0, :5] = np.nan  # one finite heading: no slope
+    t[1, :] = 0.0  # no spread in t: no slope
+    batch = fit_yaw_rates(t, h)
+    hist = np.zeros((200, 6, 6))
+    hist[..., 0], hist[..., 5] = t, h
+    np.testing.assert_allclose(batch, [fit_yaw_rate(x) for x in hist], rtol=1e-12, atol=1e-15)
+    assert batch[0] == 0.0 and batch[1] == 0.0
+    full = np.isfinite(h).sum(axis=1) >= 2
+    full[:2] = False
+    np.testing.assert_allclose(batch[full], omega[full], atol=1e-9)  # through the ±π wrap
 
 
 # --------------------------------------------------------------------------- resumable runs

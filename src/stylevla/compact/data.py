@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stylevla.compact.prompt_inputs import parse_prompt, state_vector
-from stylevla.eval.runners.baselines import fit_yaw_rate
+from stylevla.compact.prompt_inputs import PromptInputs, parse_prompt, state_vectors
+from stylevla.eval.runners.baselines import fit_yaw_rates
 from stylevla.eval.samples import load_samples
 from stylevla.export.answer import parse_answer_strict
 
@@ -30,20 +30,30 @@ MAX_PRIOR_YAW_RATE = 1.0
 CACHE_VERSION = 2
 
 
-def image_array(image, size: int) -> np.ndarray:
-    """A PIL image as (3, size, size) uint8 (resized bilinearly, aspect not kept)."""
+#: (left, top, right, bottom) fractions of a frame.
+Crop = tuple[float, float, float, float]
+
+
+def image_array(image, size: int, crop: Crop | None = None) -> np.ndarray:
+    """A PIL image as (3, size, size) uint8: the ``crop`` box of it (fractions; the whole
+    frame when None), resized bilinearly, aspect not kept."""
     from PIL import Image
 
-    im = image.convert("RGB").resize((size, size), Image.BILINEAR, reducing_gap=2.0)
+    im = image.convert("RGB")
+    if crop is not None:
+        w, h = im.size
+        left, top, right, bottom = crop
+        im = im.crop((round(left * w), round(top * h), round(right * w), round(bottom * h)))
+    im = im.resize((size, size), Image.BILINEAR, reducing_gap=2.0)
     return np.asarray(im, dtype=np.uint8).transpose(2, 0, 1).copy()
 
 
-def load_image(path: str | os.PathLike[str], size: int) -> np.ndarray:
+def load_image(path: str | os.PathLike[str], size: int, crop: Crop | None = None) -> np.ndarray:
     """The frame at ``path`` as ``image_array``."""
     from PIL import Image
 
     with Image.open(path) as im:
-        return image_array(im, size)
+        return image_array(im, size, crop)
 
 
 @dataclass
@@ -61,22 +71,28 @@ class CompactBatch:
         return len(self.commands)
 
 
+def prior_yaw_rates(parsed: Sequence[PromptInputs]) -> np.ndarray:
+    """(N,) yaw rates of the motion prior: each history's fitted rate, bounded by
+    ``MAX_PRIOR_YAW_RATE`` (one array call when the histories have one length)."""
+    hists = [np.asarray(p.history, dtype=np.float64) for p in parsed]
+    if len({h.shape for h in hists}) == 1:
+        h = np.stack(hists)
+        rates = fit_yaw_rates(h[..., 0], h[..., 5])
+    else:
+        rates = np.array([fit_yaw_rates(h[None, :, 0], h[None, :, 5])[0] for h in hists])
+    return np.clip(rates, -MAX_PRIOR_YAW_RATE, MAX_PRIOR_YAW_RATE).astype(np.float32)
+
+
 def encode_inputs(prompts: Sequence[str], images: Sequence[np.ndarray]) -> CompactBatch:
     """``CompactBatch`` of prompt texts and already-converted frames (``image_array``)."""
     parsed = [parse_prompt(p) for p in prompts]
     return CompactBatch(
-        images=np.stack(images) if images else np.zeros((0, 3, 1, 1), np.uint8),
+        images=np.stack(images) if len(images) else np.zeros((0, 3, 1, 1), np.uint8),
         commands=[p.command for p in parsed],
-        states=np.stack([state_vector(p) for p in parsed]).astype(np.float32),
+        states=state_vectors(parsed),
         speeds=np.array([p.current_speed for p in parsed], dtype=np.float32),
         horizons=np.array([p.horizon for p in parsed], dtype=np.float32),
-        yaw_rates=np.array(
-            [
-                np.clip(fit_yaw_rate(p.history), -MAX_PRIOR_YAW_RATE, MAX_PRIOR_YAW_RATE)
-                for p in parsed
-            ],
-            dtype=np.float32,
-        ),
+        yaw_rates=prior_yaw_rates(parsed),
     )
 
 
@@ -114,10 +130,13 @@ class CompactSplit:
         )
 
 
-def _cache_path(cache_dir: Path, export_dir: Path, split: str, size: int) -> Path:
+def _cache_path(
+    cache_dir: Path, export_dir: Path, split: str, size: int, crop: Crop | None
+) -> Path:
     meta = export_dir / "export_meta.json"
     stamp = meta.read_bytes() if meta.is_file() else str(export_dir.resolve()).encode()
-    key = hashlib.sha256(stamp + f"|{split}|{size}|v{CACHE_VERSION}".encode()).hexdigest()[:16]
+    view = f"|{split}|{size}|v{CACHE_VERSION}" + ("" if crop is None else f"|crop{list(crop)}")
+    key = hashlib.sha256(stamp + view.encode()).hexdigest()[:16]
     return cache_dir / f"{split}-{size}-{key}.npz"
 
 
@@ -127,12 +146,13 @@ def load_split(
     image_size: int,
     cache_dir: str | os.PathLike[str] | None = None,
     progress=None,
+    crop: Crop | None = None,
 ) -> CompactSplit:
     """``CompactSplit`` of ``llava_{split}.json`` (``FileNotFoundError`` if the split is
     missing, ``ValueError`` if it is empty). ``progress(done, total)`` is called while frames
-    are decoded."""
+    are decoded; ``crop`` is the part of each frame kept (``image_array``)."""
     export_dir = Path(export_dir)
-    cache = _cache_path(Path(cache_dir), export_dir, split, image_size) if cache_dir else None
+    cache = _cache_path(Path(cache_dir), export_dir, split, image_size, crop) if cache_dir else None
     if cache is not None and cache.is_file():
         with np.load(cache, allow_pickle=False) as z:
             return CompactSplit(
@@ -154,7 +174,7 @@ def load_split(
         raise ValueError(f"{export_dir}: split {split!r} has no samples")
     images = []
     for i, s in enumerate(samples):
-        images.append(load_image(s.image_path, image_size))
+        images.append(load_image(s.image_path, image_size, crop))
         if progress is not None:
             progress(i + 1, len(samples))
     out = CompactSplit(

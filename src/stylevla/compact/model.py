@@ -11,7 +11,15 @@ Design:
 - action decoder: an MLP over the concatenation, predicting the T × 5 states as a residual
   over a constant speed and turn rate rollout in the ego frame (``motion_prior``: the current
   speed, the yaw rate fitted to the history as the CTRA baseline does), in the units of the run's ``Normalizer`` (fitted on the residuals), so most of
-  the motion is physics and the network learns what the style and the scene change.
+  the motion is physics and the network learns what the style and the scene change;
+- cruise gate (``cruise_gate``): a small head on the fused features (detached, and built after
+  everything else, so the regression trains exactly as without it) giving the logit that the
+  planner keeps its speed exactly (every 2 Hz acceleration 0, the speed constant — about a fifth
+  of the answers). A regression never outputs exactly that, only ``|a| ≈ 0.01``; where the gate
+  says so the answer is the exact velocity-keeping profile (``v = v0``, ``a = 0``), the
+  positions and headings still the regression's;
+- ``image_crop``: the part of the frame the CNN sees, as fractions (left, top, right, bottom),
+  e.g. the road ahead of a heading-up BEV at a finer resolution than the whole frame gives.
 """
 
 from __future__ import annotations
@@ -45,17 +53,67 @@ class CompactModelConfig:
     hidden: int = 512
     dropout: float = 0.1
     state_dim: int = STATE_DIM
+    cruise_gate: bool = True
+    image_crop: tuple[float, float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        crop = self.image_crop
+        if crop is not None:
+            if len(crop) != 4:
+                raise ValueError(
+                    f"image_crop needs 4 fractions (left, top, right, bottom), got {list(crop)}"
+                )
+            left, top, right, bottom = (float(c) for c in crop)
+            if not (0.0 <= left < right <= 1.0 and 0.0 <= top < bottom <= 1.0):
+                raise ValueError(
+                    f"image_crop must be fractions (left, top, right, bottom) with "
+                    f"0 <= left < right <= 1 and 0 <= top < bottom <= 1, got {list(crop)}"
+                )
 
     def to_dict(self) -> dict:
         out = asdict(self)
         out["channels"] = list(self.channels)
+        out["image_crop"] = None if self.image_crop is None else list(self.image_crop)
         return out
 
     @classmethod
     def from_dict(cls, data: dict) -> CompactModelConfig:
         data = dict(data)
         data["channels"] = tuple(data.get("channels", cls.channels))
+        data.setdefault("cruise_gate", False)  # saved before the gate existed
+        if data.get("image_crop") is not None:
+            data["image_crop"] = tuple(float(c) for c in data["image_crop"])
         return cls(**data)
+
+
+#: Width of the cruise gate's hidden layer.
+GATE_HIDDEN = 64
+
+#: A 2 Hz answer "keeps its speed" when every acceleration and every speed change is below
+#: these (answers carry 2 decimals, so the planner's exact velocity keeping reads as 0.00).
+CRUISE_TOL_A = 0.005
+CRUISE_TOL_V = 0.005
+
+
+def cruise_mask(states: Tensor) -> Tensor:
+    """(B,) bool: the (B, T, 5) trajectories that keep their speed exactly (see the tols)."""
+    v, a = states[..., 2], states[..., 3]
+    return (a.abs().amax(dim=-1) <= CRUISE_TOL_A) & (
+        (v.amax(dim=-1) - v.amin(dim=-1)) <= CRUISE_TOL_V
+    )
+
+
+def apply_cruise(states: Tensor, gate_logit: Tensor | None, current_speed: Tensor) -> Tensor:
+    """``states`` (B, T, 5) with the exact velocity-keeping profile (v = current speed, a = 0)
+    where the gate's logit is positive; unchanged without a gate."""
+    if gate_logit is None:
+        return states
+    on = (gate_logit.reshape(-1) > 0).reshape(-1, 1)
+    out = states.clone()
+    v0 = current_speed.reshape(-1, 1).to(states.dtype)
+    out[..., 2] = torch.where(on, v0.expand_as(out[..., 2]), out[..., 2])
+    out[..., 3] = torch.where(on, torch.zeros_like(out[..., 3]), out[..., 3])
+    return out
 
 
 def motion_prior(
@@ -112,6 +170,12 @@ class CompactVLA(nn.Module):
         )
         self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
         self.register_buffer("state_std", torch.ones(cfg.state_dim))
+        self.gate: nn.Module | None = None
+        if cfg.cruise_gate:  # on a forked RNG: the dropout masks of training stay as without it
+            with torch.random.fork_rng():
+                self.gate = nn.Sequential(
+                    nn.Linear(fused, GATE_HIDDEN), nn.ReLU(), nn.Linear(GATE_HIDDEN, 1)
+                )
 
     def set_state_stats(self, mean: Tensor, std: Tensor) -> None:
         """Standardisation of the state vector (fitted on the training split)."""
@@ -129,11 +193,18 @@ class CompactVLA(nn.Module):
             [str(i), str(i + 1), str(i + 2)] for i in range(0, 3 * len(self.config.channels), 3)
         ]
         fused.vision = torch.ao.quantization.fuse_modules(fused.vision, groups)
+        size = self.config.image_size
+        for _ in self.config.channels:
+            size = (size + 1) // 2
+        if size == 6:  # the pool is the identity at this size, and not free on a CPU
+            pool = 3 * len(self.config.channels)
+            fused.vision[pool] = nn.Identity()
         return fused
 
-    def forward(self, image: Tensor, text: Tensor, state: Tensor) -> Tensor:
+    def outputs(self, image: Tensor, text: Tensor, state: Tensor) -> tuple[Tensor, Tensor | None]:
         """``image`` (B, 3, S, S) uint8 or float in [0, 1]; ``text`` (B, 384); ``state``
-        (B, STATE_DIM) raw. Returns the normalised residual (B, T, 5)."""
+        (B, STATE_DIM) raw. Returns the normalised residual (B, T, 5) and the cruise gate's
+        logit (B,) (None without a gate)."""
         if image.dtype == torch.uint8:
             image = image.float() / 255.0
         z = torch.cat(
@@ -146,4 +217,10 @@ class CompactVLA(nn.Module):
             ],
             dim=-1,
         )
-        return self.decoder(z).reshape(-1, self.config.horizon_steps, 5)
+        residual = self.decoder(z).reshape(-1, self.config.horizon_steps, 5)
+        gate = None if self.gate is None else self.gate(z.detach()).reshape(-1)
+        return residual, gate
+
+    def forward(self, image: Tensor, text: Tensor, state: Tensor) -> Tensor:
+        """The normalised residual (B, T, 5) of ``outputs``."""
+        return self.outputs(image, text, state)[0]

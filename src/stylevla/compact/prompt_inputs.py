@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -177,48 +178,100 @@ def parse_prompt(prompt: str, template: PromptTemplate = DEFAULT_TEMPLATE) -> Pr
     )
 
 
-def _finite(value: float | str | None, clip: float | None = None) -> tuple[float, float]:
-    """(1, value) for a finite number (clipped to ±clip), else (0, 0)."""
+def _clipped(value: float | str | None, clip: float) -> float:
+    """``value`` clipped to ±clip, or 0 when it is missing or not a finite number."""
+    if value is None or isinstance(value, str):
+        return 0.0
+    v = float(value)
+    if not math.isfinite(v):
+        return 0.0
+    return max(-clip, min(clip, v))
+
+
+def _given(value: float | str | None, clip: float) -> tuple[float, float]:
+    """(1, value clipped to ±clip) for a finite number, else (0, 0)."""
     if value is None or isinstance(value, str) or not math.isfinite(float(value)):
         return 0.0, 0.0
-    v = float(value)
-    if clip is not None:
-        v = max(-clip, min(clip, v))
-    return 1.0, v
+    return 1.0, _clipped(value, clip)
+
+
+def _agent_block(agents: list[dict[str, float | str]]) -> list[float]:
+    out = [0.0] * (MAX_AGENTS * AGENT_FEATURES)
+    for i, agent in enumerate(agents[:MAX_AGENTS]):
+        a = i * AGENT_FEATURES
+        h = _clipped(agent["heading"], 10.0)
+        out[a : a + 8] = (
+            1.0,
+            _clipped(agent["x"], 100.0),
+            _clipped(agent["y"], 100.0),
+            _clipped(agent["v"], 60.0),
+            math.cos(h),
+            math.sin(h),
+            _clipped(agent["length"], 30.0),
+            _clipped(agent["width"], 10.0),
+        )
+        out[a + 8 + _TYPE_INDEX.get(str(agent["type"]), N_TYPE_GROUPS - 1)] = 1.0
+    return out
+
+
+def _goal_block(goal: dict[str, float | str | None]) -> list[float]:
+    gx = _clipped(goal.get("x"), GOAL_CLIP_M)
+    gy = _clipped(goal.get("y"), GOAL_CLIP_M)
+    out = [gx, gy, math.hypot(gx, gy), 0.0, 0.0, 0.0]
+    if goal.get("kind") in _GOAL_KINDS:
+        out[3 + _GOAL_KINDS.index(str(goal["kind"]))] = 1.0
+    for key in ("time_min", "time_max", "v_min", "v_max"):
+        out.extend(_given(goal.get(key), 100.0))
+    return out
+
+
+def _history_block(history: np.ndarray) -> np.ndarray:
+    """(N, K, 6) history rows → (N, HISTORY_STEPS · HISTORY_FEATURES), padded at the oldest
+    end: x, y, v, a, heading (0 where missing) and whether the row is complete."""
+    hist = history[:, -HISTORY_STEPS:, 1:6]
+    ok = np.isfinite(hist)
+    rows = np.concatenate([np.where(ok, hist, 0.0), ok.all(axis=-1, keepdims=True)], axis=-1)
+    out = np.zeros((len(history), HISTORY_STEPS, HISTORY_FEATURES))
+    out[:, HISTORY_STEPS - rows.shape[1] :] = rows
+    return out.reshape(len(history), -1)
+
+
+def state_vectors(inputs: Sequence[PromptInputs]) -> np.ndarray:
+    """The (N, ``STATE_DIM``) float32 vectors of history, agents and goal (raw units; the model
+    standardises them with statistics fitted on its training split). Histories of one length
+    are handled as one array (a batch of prompts from one template)."""
+    n = len(inputs)
+    out = np.zeros((n, STATE_DIM), dtype=np.float32)
+    h_end = HISTORY_STEPS * HISTORY_FEATURES
+    lengths = {len(p.history) for p in inputs}
+    if len(lengths) == 1:
+        out[:, :h_end] = _history_block(np.stack([p.history for p in inputs]))
+    else:
+        for i, p in enumerate(inputs):
+            out[i, :h_end] = _history_block(np.asarray(p.history)[None])[0]
+    out[:, h_end:] = np.array(
+        [_agent_block(p.agents) + _goal_block(p.goal) for p in inputs], dtype=np.float32
+    ).reshape(n, STATE_DIM - h_end)
+    return out
+
+
+def _mirror_signs() -> np.ndarray:
+    signs = np.ones(STATE_DIM, dtype=np.float32)
+    h_end = HISTORY_STEPS * HISTORY_FEATURES
+    signs[1:h_end:HISTORY_FEATURES] = -1.0  # history y
+    signs[4:h_end:HISTORY_FEATURES] = -1.0  # history heading
+    a_end = h_end + MAX_AGENTS * AGENT_FEATURES
+    signs[h_end + 2 : a_end : AGENT_FEATURES] = -1.0  # agent y
+    signs[h_end + 5 : a_end : AGENT_FEATURES] = -1.0  # agent sin(heading)
+    signs[a_end + 1] = -1.0  # goal y
+    return signs
+
+
+#: (STATE_DIM,) ±1: a state vector times these is the one of the scene mirrored left to right
+#: (every y and heading negated), for the compact model's mirror augmentation.
+MIRROR_SIGNS = _mirror_signs()
 
 
 def state_vector(inputs: PromptInputs) -> np.ndarray:
-    """The (``STATE_DIM``,) float32 vector of history, agents and goal (raw units; the model
-    standardises it with statistics fitted on its training split)."""
-    out = np.zeros(STATE_DIM, dtype=np.float32)
-    hist = np.asarray(inputs.history, dtype=np.float64)[-HISTORY_STEPS:]
-    offset = (HISTORY_STEPS - len(hist)) * HISTORY_FEATURES  # pad at the oldest end
-    for k, row in enumerate(hist):
-        vals = row[1:6]
-        ok = np.isfinite(vals)
-        base = offset + k * HISTORY_FEATURES
-        out[base : base + 5] = np.where(ok, vals, 0.0)
-        out[base + 5] = float(ok.all())
-    base = HISTORY_STEPS * HISTORY_FEATURES
-    for i, agent in enumerate(inputs.agents[:MAX_AGENTS]):
-        a = base + i * AGENT_FEATURES
-        h = float(agent["heading"]) if math.isfinite(float(agent["heading"])) else 0.0
-        out[a] = 1.0
-        out[a + 1] = _finite(agent["x"], 100.0)[1]
-        out[a + 2] = _finite(agent["y"], 100.0)[1]
-        out[a + 3] = _finite(agent["v"], 60.0)[1]
-        out[a + 4] = math.cos(h)
-        out[a + 5] = math.sin(h)
-        out[a + 6] = _finite(agent["length"], 30.0)[1]
-        out[a + 7] = _finite(agent["width"], 10.0)[1]
-        out[a + 8 + _TYPE_INDEX.get(str(agent["type"]), N_TYPE_GROUPS - 1)] = 1.0
-    g = base + MAX_AGENTS * AGENT_FEATURES
-    goal = inputs.goal
-    _, gx = _finite(goal.get("x"), GOAL_CLIP_M)
-    _, gy = _finite(goal.get("y"), GOAL_CLIP_M)
-    out[g : g + 3] = (gx, gy, math.hypot(gx, gy))
-    if goal.get("kind") in _GOAL_KINDS:
-        out[g + 3 + _GOAL_KINDS.index(str(goal["kind"]))] = 1.0
-    for j, key in enumerate(("time_min", "time_max", "v_min", "v_max")):
-        out[g + 6 + 2 * j : g + 8 + 2 * j] = _finite(goal.get(key), 100.0)
-    return out
+    """``state_vectors`` of one prompt, (``STATE_DIM``,)."""
+    return state_vectors([inputs])[0]

@@ -13,6 +13,13 @@ Design:
 - ``RUN_DIR``: ``checkpoints/checkpoint-N/`` (model, loss weights, optimiser, scheduler, RNG,
   step), ``final/`` (what ``compact:RUN_DIR`` loads), ``train_log.jsonl`` (+ TensorBoard under
   ``logs/``), ``train_dynamics.png``, ``normalizer.json``, ``embeddings.json``;
+- the cruise gate (``model.cruise_gate``) is trained with binary cross-entropy against "the
+  answer keeps its speed exactly" (``cruise_mask``), added to the hybrid loss with weight
+  ``gate_weight`` and logged as ``loss_gate``; the regression is trained on every sample;
+- ``mirror_prob``: each training sample is mirrored left to right with this probability (frame
+  flipped, every y and heading of the inputs and targets negated — a valid scene and answer
+  with the other side of the road), so the CNN learns road geometry from twice the layouts;
+  drawn from the checkpointed torch RNG, so resume and ablation order are unchanged;
 - ``time_limit_min`` stops a run at a wall-clock budget and still writes ``final/`` (the
   issue's "trained on this CPU in ≤ 15 minutes" is a setting, not a hope).
 """
@@ -34,7 +41,14 @@ import numpy as np
 import torch
 
 from stylevla.compact.data import CompactSplit, load_split
-from stylevla.compact.model import CompactModelConfig, CompactVLA, motion_prior
+from stylevla.compact.model import (
+    CompactModelConfig,
+    CompactVLA,
+    apply_cruise,
+    cruise_mask,
+    motion_prior,
+)
+from stylevla.compact.prompt_inputs import MIRROR_SIGNS
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
@@ -72,6 +86,8 @@ class CompactConfig:
     state_hidden: int = CompactModelConfig.state_hidden
     hidden: int = CompactModelConfig.hidden
     dropout: float = CompactModelConfig.dropout
+    cruise_gate: bool = CompactModelConfig.cruise_gate
+    image_crop: tuple[float, float, float, float] | None = CompactModelConfig.image_crop
     # ---- optimisation
     lr: float = 2e-3
     w_lr: float = 1e-2  #: learnable log-variance w_reg
@@ -81,6 +97,8 @@ class CompactConfig:
     batch_size: int = 128
     warmup_ratio: float = 0.03
     max_grad_norm: float = 1.0
+    gate_weight: float = 1.0  #: weight of the cruise gate's cross-entropy
+    mirror_prob: float = 0.0  #: probability of mirroring a training sample left to right
     # ---- bookkeeping
     seed: int = 0
     logging_steps: int = 20
@@ -102,6 +120,8 @@ class CompactConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.max_steps <= 0 and self.epochs <= 0:
             raise ValueError("either epochs or max_steps must be > 0")
+        if not 0.0 <= self.mirror_prob <= 1.0:
+            raise ValueError(f"mirror_prob must be in [0, 1], got {self.mirror_prob}")
         if self.subset is not None and self.subset <= 0:
             raise ValueError(f"subset must be > 0 or null, got {self.subset}")
         steps = self.horizon / KINEMATIC_DT
@@ -122,11 +142,14 @@ class CompactConfig:
             state_hidden=self.state_hidden,
             hidden=self.hidden,
             dropout=self.dropout,
+            cruise_gate=self.cruise_gate,
+            image_crop=None if self.image_crop is None else tuple(self.image_crop),
         )
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["channels"] = list(self.channels)
+        out["image_crop"] = None if self.image_crop is None else list(self.image_crop)
         return out
 
 
@@ -146,6 +169,8 @@ class _Tensors:
     target_norm: torch.Tensor
     target: torch.Tensor
     current: torch.Tensor
+    speeds: torch.Tensor
+    cruise: torch.Tensor  #: (N,) float 1 where the answer keeps its speed exactly
 
     def take(self, idx: torch.Tensor) -> _Tensors:
         return _Tensors(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
@@ -165,6 +190,8 @@ def _tensors(split: CompactSplit, encoder: CommandEncoder, steps: int) -> _Tenso
         target_norm=torch.empty(0),
         target=target,
         current=torch.from_numpy(split.current).float(),
+        speeds=torch.from_numpy(b.speeds).float(),
+        cruise=cruise_mask(target).float(),
     )
 
 
@@ -173,13 +200,34 @@ def _normalise(data: _Tensors, norm: Normalizer) -> _Tensors:
     return data
 
 
+#: Signs of ``[x, y, v, a, heading]`` under a left-right mirror.
+_MIRROR_OUT = torch.tensor([1.0, -1.0, 1.0, 1.0, -1.0])
+
+
+def _mirrored(batch: _Tensors, flip: torch.Tensor, norm: Normalizer) -> _Tensors:
+    """``batch`` with the samples where ``flip`` is true mirrored left to right."""
+    if not bool(flip.any()):
+        return batch
+    f = flip.reshape(-1, 1)
+    out = dataclasses.replace(
+        batch,
+        images=torch.where(f.reshape(-1, 1, 1, 1), batch.images.flip(-1), batch.images),
+        states=torch.where(f, batch.states * torch.from_numpy(MIRROR_SIGNS), batch.states),
+        prior=torch.where(f.unsqueeze(-1), batch.prior * _MIRROR_OUT, batch.prior),
+        target=torch.where(f.unsqueeze(-1), batch.target * _MIRROR_OUT, batch.target),
+        current=torch.where(f, batch.current * _MIRROR_OUT, batch.current),
+    )
+    return _normalise(out, norm)
+
+
 def predict_physical(
     model: CompactVLA, norm: Normalizer, images, text, states, speeds, yaw_rates
 ) -> torch.Tensor:
-    """(B, T, 5) physical states: the motion prior plus the de-normalised residual."""
-    residual = model(images, text, states)
+    """(B, T, 5) physical states: the motion prior plus the de-normalised residual, with the
+    exact velocity-keeping profile where the cruise gate is on."""
+    residual, gate = model.outputs(images, text, states)
     prior = motion_prior(speeds, yaw_rates, model.config.horizon_steps).to(residual.device)
-    return prior + norm.denormalize(residual).to(residual.dtype)
+    return apply_cruise(prior + norm.denormalize(residual).to(residual.dtype), gate, speeds)
 
 
 # --------------------------------------------------------------------------- saving
@@ -253,7 +301,8 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
         return {}
     model.eval()
     with torch.no_grad():
-        pred = val.prior + norm.denormalize(model(val.images, val.text, val.states))
+        residual, gate = model.outputs(val.images, val.text, val.states)
+        pred = apply_cruise(val.prior + norm.denormalize(residual), gate, val.speeds)
     model.train()
     m = per_sample_metrics(
         pred.numpy().astype(np.float64),
@@ -261,7 +310,10 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
         np.ones(len(pred), dtype=bool),
         val.current.numpy().astype(np.float64),
     )
-    return {f"val_{k}": float(np.mean(m[k])) for k in ("ade", "fde", "psr", "mr", "kce")}
+    out = {f"val_{k}": float(np.mean(m[k])) for k in ("ade", "fde", "psr", "mr", "kce")}
+    if gate is not None:
+        out["val_cruise_acc"] = float(((gate > 0).float() == val.cruise).float().mean())
+    return out
 
 
 def _writer(cfg: CompactConfig, run_dir: Path):
@@ -306,9 +358,12 @@ def train_compact(
     atomic_write_json(run_dir / CONFIG_NAME, cfg.to_dict())
     started = time.monotonic()
     cache = cfg.cache_dir or str(run_dir / "cache")
-    train_split = load_split(cfg.export_dir, "train", cfg.image_size, cache).subset(cfg.subset)
+    crop = None if cfg.image_crop is None else tuple(cfg.image_crop)
+    train_split = load_split(cfg.export_dir, "train", cfg.image_size, cache, crop=crop).subset(
+        cfg.subset
+    )
     try:
-        val_split = load_split(cfg.export_dir, "val", cfg.image_size, cache)
+        val_split = load_split(cfg.export_dir, "val", cfg.image_size, cache, crop=crop)
     except (FileNotFoundError, ValueError):
         val_split = None
     steps_t = cfg.horizon_steps
@@ -365,6 +420,7 @@ def train_compact(
     elif log_path.is_file():
         log_path.unlink()
 
+    reg_params = [p for name, p in model.named_parameters() if not name.startswith("gate.")]
     writer = _writer(cfg, run_dir)
     uses_ce = loss_fn.config.use_ce
     model.train()
@@ -376,7 +432,9 @@ def train_compact(
             perm = np.random.default_rng([cfg.seed, epoch]).permutation(n)
             idx = torch.from_numpy(perm[k * cfg.batch_size : (k + 1) * cfg.batch_size])
             batch = data.take(idx)
-            pred = model(batch.images, batch.text, batch.states)
+            if cfg.mirror_prob > 0:
+                batch = _mirrored(batch, torch.rand(len(idx)) < cfg.mirror_prob, norm)
+            pred, gate = model.outputs(batch.images, batch.text, batch.states)
             phys = batch.prior + norm.denormalize(pred)
             loss, logs = loss_fn(
                 pred_states=pred,
@@ -384,9 +442,20 @@ def train_compact(
                 current_state=batch.current,
                 pred_states_phys=phys,
             )
+            if gate is not None:
+                loss_gate = torch.nn.functional.binary_cross_entropy_with_logits(gate, batch.cruise)
+                loss = loss + cfg.gate_weight * loss_gate
+                logs = {
+                    **logs,
+                    "loss_hybrid": logs["loss_total"],
+                    "loss_gate": float(loss_gate.detach()),
+                    "loss_total": float(loss.detach()),
+                }
             opt.zero_grad(set_to_none=True)
             loss.backward()
-            grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
+            grad_norm = torch.nn.utils.clip_grad_norm_(reg_params, cfg.max_grad_norm)
+            if gate is not None:  # clipped on its own: the regression's step is as without it
+                torch.nn.utils.clip_grad_norm_(model.gate.parameters(), cfg.max_grad_norm)
             opt.step()
             sched.step()
             step += 1

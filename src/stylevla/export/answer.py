@@ -72,17 +72,34 @@ def truncate_future(future_rows: Any, horizon: float | None = None) -> np.ndarra
     return rows[:n]
 
 
+def _row_template() -> tuple[str, tuple[tuple[str, str], ...]]:
+    """The format string of one answer state, and the (negative zero, zero) texts to mend."""
+    fields, mend = [], []
+    for i, k in enumerate(ANSWER_KEYS):
+        d = DECIMALS[k]
+        fields.append(f'"{k}": {{:.{d}f}}')
+        end = "}" if i == len(ANSWER_KEYS) - 1 else ","
+        zero = "0." + "0" * d if d else "0"
+        mend.append((f'"{k}": -{zero}{end}', f'"{k}": {zero}{end}'))
+    return "{{" + ", ".join(fields) + "}}", tuple(mend)
+
+
+_ROW_TEMPLATE, _NEGATIVE_ZEROS = _row_template()
+
+
 def format_answer(future_rows: Any) -> str:
     """The ``gpt`` turn for (T, 6) rows ``[t, x, y, v, a, heading]`` (e.g. a row's ``future``,
-    truncated with ``truncate_future``)."""
+    truncated with ``truncate_future``): each number as ``format_number`` writes it (one format
+    string per state, so a batch of answers is cheap)."""
     rows = _as_rows(future_rows)
-    states = []
-    for r in rows:
-        items = ", ".join(
-            f'"{k}": {format_number(v, DECIMALS[k])}' for k, v in zip(ANSWER_KEYS, r, strict=True)
-        )
-        states.append("{" + items + "}")
-    return '{"states": [' + ", ".join(states) + "]}"
+    if not np.isfinite(rows).all():
+        bad = rows[~np.isfinite(rows)][0]
+        raise ValueError(f"cannot write a non-finite number ({bad}) into an answer")
+    text = '{"states": [' + ", ".join(_ROW_TEMPLATE.format(*r) for r in rows.tolist()) + "]}"
+    if "-0." in text:
+        for negative, zero in _NEGATIVE_ZEROS:
+            text = text.replace(negative, zero)
+    return text
 
 
 def answer_states(row: Mapping[str, Any], horizon: float | None = None) -> np.ndarray:

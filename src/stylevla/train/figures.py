@@ -21,6 +21,7 @@ LOSS_CURVES: tuple[tuple[str, str], ...] = (
     ("loss_ce", r"$\mathcal{L}_\mathrm{ce}$"),
     ("loss_reg", r"$\mathcal{L}_\mathrm{reg}$"),
     ("loss_pikc", r"$\mathcal{L}_\mathrm{pikc}$"),
+    ("loss_gate", r"$\mathcal{L}_\mathrm{gate}$"),  # the compact model's cruise gate
 )
 #: (log key, legend label) of the bottom panel.
 WEIGHT_CURVES: tuple[tuple[str, str], ...] = (

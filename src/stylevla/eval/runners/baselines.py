@@ -120,15 +120,37 @@ def constant_acceleration(history: np.ndarray, horizon: float) -> np.ndarray:
     return np.array(rows, dtype=np.float64)
 
 
+def fit_yaw_rates(t: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """Least-squares slopes (N,) of unwrapped headings (N, K) over times (N, K), in rad/s.
+
+    NaN entries are left out of a row's fit; a row with fewer than two finite (t, heading)
+    pairs, or no spread in t, gets 0. Vectorised over rows so a batch of prompts is fitted in
+    one call (the compact model's motion prior); ``fit_yaw_rate`` is the one-history form.
+    """
+    t = np.atleast_2d(np.asarray(t, dtype=np.float64))
+    h = np.atleast_2d(np.asarray(heading, dtype=np.float64))
+    ok = np.isfinite(t) & np.isfinite(h)
+    # unwrap over each row's finite headings only: a missing entry repeats the previous finite
+    # one (leading ones the first), which adds no jump and is then left out of the fit
+    idx = np.where(ok, np.arange(h.shape[1]), -1)
+    idx = np.maximum.accumulate(idx, axis=1)
+    first = np.argmax(ok, axis=1)
+    idx = np.where(idx < 0, first[:, None], idx)
+    hh = np.unwrap(np.take_along_axis(np.where(ok, h, 0.0), idx, axis=1), axis=1)
+    w = ok.astype(np.float64)
+    n = w.sum(axis=1)
+    safe_n = np.maximum(n, 1.0)
+    t0 = np.where(ok, t, 0.0)
+    tc = np.where(ok, t0 - (t0.sum(axis=1) / safe_n)[:, None], 0.0)
+    hc = np.where(ok, hh - ((hh * w).sum(axis=1) / safe_n)[:, None], 0.0)
+    den = (tc * tc).sum(axis=1)
+    good = (n >= 2) & (den > 0)
+    return np.where(good, (tc * hc).sum(axis=1) / np.where(good, den, 1.0), 0.0)
+
+
 def fit_yaw_rate(history: np.ndarray) -> float:
     """Least-squares slope of the unwrapped history headings over t (rad/s); 0 if < 2 rows."""
-    t, h = history[:, 0], history[:, 5]
-    ok = np.isfinite(t) & np.isfinite(h)
-    if ok.sum() < 2 or np.ptp(t[ok]) <= 0:
-        return 0.0
-    tt, hh = t[ok], np.unwrap(h[ok])
-    tc = tt - tt.mean()  # closed-form least-squares slope (np.polyfit's answer, ~10× cheaper)
-    return float(np.dot(tc, hh - hh.mean()) / np.dot(tc, tc))
+    return float(fit_yaw_rates(history[None, :, 0], history[None, :, 5])[0])
 
 
 def ctra(history: np.ndarray, horizon: float) -> np.ndarray:

@@ -1,0 +1,150 @@
+"""The compact network's pieces on small real tensors: the cruise gate, the frame crop, and the
+network folded for inference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from stylevla.compact.data import image_array
+from stylevla.compact.model import (
+    CompactModelConfig,
+    CompactVLA,
+    apply_cruise,
+    cruise_mask,
+)
+from stylevla.compact.prompt_inputs import STATE_DIM
+from stylevla.compact.text import TEXT_DIM
+
+
+def _states(v: list[float], a: list[float]) -> torch.Tensor:
+    out = torch.zeros(1, len(v), 5)
+    out[0, :, 2] = torch.tensor(v)
+    out[0, :, 3] = torch.tensor(a)
+    return out
+
+
+def test_cruise_mask_is_exact_velocity_keeping_at_answer_precision():
+    keeps = _states([13.89] * 6, [0.0] * 6)
+    rounding = _states([13.89, 13.89, 13.9, 13.9, 13.9, 13.9], [0.0] * 6)
+    speeds_up = _states([13.0, 13.2, 13.4, 13.6, 13.8, 13.9], [0.4, 0.4, 0.4, 0.3, 0.2, 0.0])
+    mask = cruise_mask(torch.cat([keeps, rounding, speeds_up]))
+    assert mask.tolist() == [True, False, False]
+
+
+def test_the_gate_sets_the_velocity_keeping_profile_only_where_it_is_on():
+    pred = torch.cat([_states([10.1, 10.2] * 3, [0.01] * 6)] * 2)
+    pred[..., 0] = torch.arange(6.0)  # positions and headings stay the regression's
+    out = apply_cruise(pred, torch.tensor([2.0, -2.0]), torch.tensor([10.0, 10.0]))
+    assert out[0, :, 2].tolist() == [10.0] * 6 and out[0, :, 3].tolist() == [0.0] * 6
+    assert torch.equal(out[1], pred[1]) and torch.equal(out[..., 0], pred[..., 0])
+    assert apply_cruise(pred, None, torch.tensor([0.0, 0.0])) is pred
+
+
+def test_image_crop_keeps_the_chosen_part_of_the_frame():
+    frame = np.zeros((40, 40, 3), dtype=np.uint8)
+    frame[:20] = (255, 0, 0)  # top half red
+    frame[20:] = (0, 0, 255)  # bottom half blue
+    top = image_array(Image.fromarray(frame), 8, crop=(0.0, 0.0, 1.0, 0.5))
+    assert top.shape == (3, 8, 8)
+    assert (top[0] == 255).all() and (top[2] == 0).all()
+    whole = image_array(Image.fromarray(frame), 8)
+    assert (whole[0, 0] == 255).all() and (whole[2, -1] == 255).all()
+
+
+@pytest.mark.parametrize("crop", [(0.5, 0.0, 0.4, 1.0), (0.0, 0.0, 1.0), (0.0, -0.1, 1.0, 1.0)])
+def test_a_bad_crop_is_a_clear_error(crop):
+    with pytest.raises(ValueError, match="image_crop"):
+        CompactModelConfig(image_crop=crop)
+
+
+def test_a_run_saved_before_the_gate_loads_without_it():
+    cfg = CompactModelConfig.from_dict({"horizon_steps": 6, "image_size": 96})
+    assert cfg.cruise_gate is False and cfg.image_crop is None
+    assert CompactVLA(cfg).gate is None
+    assert CompactVLA(CompactModelConfig()).gate is not None
+
+
+def test_the_gate_does_not_change_how_the_regression_is_initialised_or_trained():
+    inputs = (
+        torch.randint(0, 256, (4, 3, 96, 96), dtype=torch.uint8),
+        torch.randn(4, TEXT_DIM),
+        torch.randn(4, STATE_DIM),
+    )
+    torch.manual_seed(0)
+    plain = CompactVLA(CompactModelConfig(cruise_gate=False))
+    torch.manual_seed(0)
+    gated = CompactVLA(CompactModelConfig(cruise_gate=True))
+    shared = {k: v for k, v in gated.state_dict().items() if not k.startswith("gate.")}
+    assert shared.keys() == plain.state_dict().keys()
+    assert all(torch.equal(v, plain.state_dict()[k]) for k, v in shared.items())
+    torch.manual_seed(0)
+    CompactVLA(CompactModelConfig(cruise_gate=True))
+    after_gated = torch.rand(3)
+    torch.manual_seed(0)
+    CompactVLA(CompactModelConfig(cruise_gate=False))
+    assert torch.equal(after_gated, torch.rand(3))  # the RNG goes on as without the gate
+    _, gate = gated.outputs(*inputs)
+    gate.sum().backward()  # the gate's loss reaches only the gate
+    assert all(p.grad is None for n, p in gated.named_parameters() if not n.startswith("gate."))
+    assert all(p.grad is not None for p in gated.gate.parameters())
+
+
+def test_the_folded_network_answers_as_the_trained_one_on_channels_last_frames():
+    torch.manual_seed(0)
+    model = CompactVLA(CompactModelConfig()).eval()
+    for m in model.modules():  # non-trivial batch-norm statistics, so folding is tested
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.2, 0.2)
+            m.running_var.uniform_(0.5, 2.0)
+    image = torch.randint(0, 256, (4, 3, 96, 96), dtype=torch.uint8)
+    text, state = torch.randn(4, TEXT_DIM), torch.randn(4, STATE_DIM)
+    fused = model.fused_for_inference()
+    assert isinstance(fused.vision[3 * len(model.config.channels)], torch.nn.Identity)
+    with torch.inference_mode():
+        want_res, want_gate = model.outputs(image, text, state)
+        got_res, got_gate = fused.outputs(
+            image.contiguous(memory_format=torch.channels_last), text, state
+        )
+    torch.testing.assert_close(got_res, want_res, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(got_gate, want_gate, atol=1e-4, rtol=1e-4)
+
+
+def test_a_mirrored_training_sample_is_the_scene_seen_from_the_other_side():
+    from stylevla.compact.model import motion_prior
+    from stylevla.compact.train import _mirrored, _Tensors
+    from stylevla.train.data import Normalizer
+
+    torch.manual_seed(1)
+    n = 3
+    speeds, yaw = torch.tensor([5.0, 8.0, 12.0]), torch.tensor([0.3, -0.2, 0.0])
+    prior = motion_prior(speeds, yaw, 6)
+    target = prior + 0.1 * torch.randn(n, 6, 5)
+    norm = Normalizer().fit((target - prior).numpy())
+    batch = _Tensors(
+        images=torch.randint(0, 256, (n, 3, 8, 8), dtype=torch.uint8),
+        text=torch.randn(n, TEXT_DIM),
+        states=torch.randn(n, STATE_DIM),
+        prior=prior,
+        target_norm=norm.normalize(target - prior).float(),
+        target=target,
+        current=torch.zeros(n, 5),
+        speeds=speeds,
+        cruise=torch.zeros(n),
+    )
+    flip = torch.tensor([True, False, True])
+    out = _mirrored(batch, flip, norm)
+    torch.testing.assert_close(out.prior[flip], motion_prior(speeds, -yaw, 6)[flip])
+    assert torch.equal(out.images[0], batch.images[0].flip(-1))
+    assert torch.equal(out.images[1], batch.images[1]) and torch.equal(
+        out.states[1], batch.states[1]
+    )
+    torch.testing.assert_close(
+        out.target[:, :, 1], torch.where(flip[:, None], -1, 1) * target[:, :, 1]
+    )
+    torch.testing.assert_close(out.target_norm, norm.normalize(out.target - out.prior).float())
+    back = _mirrored(out, flip, norm)
+    for name in ("images", "states", "prior", "target", "target_norm"):
+        torch.testing.assert_close(getattr(back, name), getattr(batch, name))
