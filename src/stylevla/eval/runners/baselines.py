@@ -130,6 +130,13 @@ def fit_yaw_rates(t: np.ndarray, heading: np.ndarray) -> np.ndarray:
     t = np.atleast_2d(np.asarray(t, dtype=np.float64))
     h = np.atleast_2d(np.asarray(heading, dtype=np.float64))
     ok = np.isfinite(t) & np.isfinite(h)
+    if ok.all() and h.shape[1] >= 2:  # the usual case, without the masking (a few µs per call)
+        tc = t - t.sum(axis=1, keepdims=True) / h.shape[1]
+        hh = np.unwrap(h, axis=1)
+        hc = hh - hh.sum(axis=1, keepdims=True) / h.shape[1]
+        den = (tc * tc).sum(axis=1)
+        good = den > 0
+        return np.where(good, (tc * hc).sum(axis=1) / np.where(good, den, 1.0), 0.0)
     # unwrap over each row's finite headings only: a missing entry repeats the previous finite
     # one (leading ones the first), which adds no jump and is then left out of the fit
     idx = np.where(ok, np.arange(h.shape[1]), -1)
