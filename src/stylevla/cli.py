@@ -15,6 +15,17 @@ console = Console(width=max(shutil.get_terminal_size((120, 24)).columns, 110))
 err = Console(stderr=True)
 
 
+def _config_option(help_text: str):
+    """The ``--config`` option of the training commands (an existing YAML file)."""
+    return click.option(
+        "--config",
+        "config_path",
+        required=True,
+        type=click.Path(exists=True, dir_okay=False, path_type=Path),
+        help=help_text,
+    )
+
+
 def _progress(title: str, fields: str):
     """The progress bar every long command shows: count, rate fields, elapsed time and ETA."""
     from rich.progress import (
@@ -586,13 +597,7 @@ def report(run_dirs, out) -> None:
 
 
 @main.command()
-@click.option(
-    "--config",
-    "config_path",
-    required=True,
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    help="YAML config, e.g. configs/train/qwen3vl_4b_bev.yaml.",
-)
+@_config_option("YAML config, e.g. configs/train/qwen3vl_4b_bev.yaml.")
 @click.argument("overrides", nargs=-1)
 @click.option(
     "--deepspeed",
@@ -638,13 +643,7 @@ def train(config_path: Path, overrides, deepspeed) -> None:
 
 
 @main.command()
-@click.option(
-    "--config",
-    "config_path",
-    required=True,
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    help="Training config YAML (VLM or compact).",
-)
+@_config_option("Training config YAML (VLM or compact).")
 @click.option(
     "--variants",
     required=True,

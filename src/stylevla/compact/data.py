@@ -10,6 +10,7 @@ frames again. Targets are the answer's (T, 5) states (``parse_answer_strict``).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 from collections.abc import Sequence
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from stylevla.compact.prompt_inputs import PromptInputs, parse_prompt, state_vectors
-from stylevla.eval.runners.baselines import fit_yaw_rates
+from stylevla.eval.runners.baselines import fit_yaw_rate, fit_yaw_rates
 from stylevla.eval.samples import load_samples
 from stylevla.export.answer import parse_answer_strict
 
@@ -79,7 +80,7 @@ def prior_yaw_rates(parsed: Sequence[PromptInputs]) -> np.ndarray:
         h = np.stack(hists)
         rates = fit_yaw_rates(h[..., 0], h[..., 5])
     else:
-        rates = np.array([fit_yaw_rates(h[None, :, 0], h[None, :, 5])[0] for h in hists])
+        rates = np.array([fit_yaw_rate(h) for h in hists])
     return np.clip(rates, -MAX_PRIOR_YAW_RATE, MAX_PRIOR_YAW_RATE).astype(np.float32)
 
 
@@ -130,6 +131,35 @@ class CompactSplit:
         )
 
 
+#: Fields of a split kept as lists of strings (saved as string arrays).
+_TEXT_FIELDS = ("ids", "styles", "commands")
+_BATCH_FIELDS = tuple(f.name for f in dataclasses.fields(CompactBatch))
+
+
+def _write_cache(split: CompactSplit, path: Path) -> None:
+    """``split`` as one ``.npz`` (atomically: a temp file, then rename), one array per field."""
+    arrays = {f: getattr(split.inputs, f) for f in _BATCH_FIELDS}
+    arrays.update(ids=split.ids, styles=split.styles, targets=split.targets, current=split.current)
+    arrays = {k: np.array(v) if k in _TEXT_FIELDS else v for k, v in arrays.items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def _read_cache(path: Path) -> CompactSplit:
+    """The ``CompactSplit`` ``_write_cache`` saved."""
+    with np.load(path, allow_pickle=False) as z:
+        get = {k: list(z[k]) if k in _TEXT_FIELDS else z[k] for k in z.files}
+    return CompactSplit(
+        ids=get["ids"],
+        styles=get["styles"],
+        inputs=CompactBatch(**{f: get[f] for f in _BATCH_FIELDS}),
+        targets=get["targets"],
+        current=get["current"],
+    )
+
+
 def _cache_path(
     cache_dir: Path, export_dir: Path, split: str, size: int, crop: Crop | None
 ) -> Path:
@@ -154,21 +184,7 @@ def load_split(
     export_dir = Path(export_dir)
     cache = _cache_path(Path(cache_dir), export_dir, split, image_size, crop) if cache_dir else None
     if cache is not None and cache.is_file():
-        with np.load(cache, allow_pickle=False) as z:
-            return CompactSplit(
-                ids=list(z["ids"]),
-                styles=list(z["styles"]),
-                inputs=CompactBatch(
-                    z["images"],
-                    list(z["commands"]),
-                    z["states"],
-                    z["speeds"],
-                    z["horizons"],
-                    z["yaw_rates"],
-                ),
-                targets=z["targets"],
-                current=z["current"],
-            )
+        return _read_cache(cache)
     samples = load_samples(export_dir, split)
     if not samples:
         raise ValueError(f"{export_dir}: split {split!r} has no samples")
@@ -187,21 +203,5 @@ def load_split(
         ),
     )
     if cache is not None:
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache.with_suffix(".tmp.npz")
-        b = out.inputs
-        np.savez(
-            tmp,
-            ids=np.array(out.ids),
-            styles=np.array(out.styles),
-            images=b.images,
-            commands=np.array(b.commands),
-            states=b.states,
-            speeds=b.speeds,
-            horizons=b.horizons,
-            yaw_rates=b.yaw_rates,
-            targets=out.targets,
-            current=out.current,
-        )
-        os.replace(tmp, cache)
+        _write_cache(out, cache)
     return out

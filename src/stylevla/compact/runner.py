@@ -5,7 +5,7 @@ and answers the JSON of ``shared/DESIGN.md``; the same ``encode_inputs`` path as
 them into tensors. ``predict_batch`` answers many prompts in one forward pass (benchmarks,
 bulk use). Inference runs under ``torch.inference_mode`` and a lock: torch modules are not
 meant to be called from several threads at once, and the evaluation runs runners threaded.
-Frames go in channels-last (the CPU convolutions run about 1.7× faster on a batch that way).
+Frames go in channels-last (the CPU convolutions run about 2× faster on a batch that way).
 """
 
 from __future__ import annotations

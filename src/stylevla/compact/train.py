@@ -133,18 +133,16 @@ class CompactConfig:
         return round(self.horizon / KINEMATIC_DT)
 
     def model_config(self) -> CompactModelConfig:
-        return CompactModelConfig(
-            horizon_steps=self.horizon_steps,
-            image_size=self.image_size,
-            channels=tuple(self.channels),
-            vision_dim=self.vision_dim,
-            text_dim=self.text_dim,
-            state_hidden=self.state_hidden,
-            hidden=self.hidden,
-            dropout=self.dropout,
-            cruise_gate=self.cruise_gate,
-            image_crop=None if self.image_crop is None else tuple(self.image_crop),
-        )
+        """The network's config: every ``CompactModelConfig`` field this config carries."""
+        shared = {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(CompactModelConfig)
+            if f.name in {g.name for g in dataclasses.fields(self)}
+        }
+        shared["channels"] = tuple(self.channels)
+        if self.image_crop is not None:
+            shared["image_crop"] = tuple(self.image_crop)
+        return CompactModelConfig(horizon_steps=self.horizon_steps, **shared)
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -200,8 +198,9 @@ def _normalise(data: _Tensors, norm: Normalizer) -> _Tensors:
     return data
 
 
-#: Signs of ``[x, y, v, a, heading]`` under a left-right mirror.
+#: Signs of ``[x, y, v, a, heading]`` and of the state vector under a left-right mirror.
 _MIRROR_OUT = torch.tensor([1.0, -1.0, 1.0, 1.0, -1.0])
+_MIRROR_STATE = torch.from_numpy(MIRROR_SIGNS)
 
 
 def _mirrored(batch: _Tensors, flip: torch.Tensor, norm: Normalizer) -> _Tensors:
@@ -212,7 +211,7 @@ def _mirrored(batch: _Tensors, flip: torch.Tensor, norm: Normalizer) -> _Tensors
     out = dataclasses.replace(
         batch,
         images=torch.where(f.reshape(-1, 1, 1, 1), batch.images.flip(-1), batch.images),
-        states=torch.where(f, batch.states * torch.from_numpy(MIRROR_SIGNS), batch.states),
+        states=torch.where(f, batch.states * _MIRROR_STATE, batch.states),
         prior=torch.where(f.unsqueeze(-1), batch.prior * _MIRROR_OUT, batch.prior),
         target=torch.where(f.unsqueeze(-1), batch.target * _MIRROR_OUT, batch.target),
         current=torch.where(f, batch.current * _MIRROR_OUT, batch.current),
@@ -227,6 +226,11 @@ def predict_physical(
     exact velocity-keeping profile where the cruise gate is on."""
     residual, gate = model.outputs(images, text, states)
     prior = motion_prior(speeds, yaw_rates, model.config.horizon_steps).to(residual.device)
+    return _answer_states(norm, prior, residual, gate, speeds)
+
+
+def _answer_states(norm: Normalizer, prior, residual, gate, speeds) -> torch.Tensor:
+    """Prior + de-normalised residual, velocity keeping where the gate is on."""
     return apply_cruise(prior + norm.denormalize(residual).to(residual.dtype), gate, speeds)
 
 
@@ -302,7 +306,7 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
     model.eval()
     with torch.no_grad():
         residual, gate = model.outputs(val.images, val.text, val.states)
-        pred = apply_cruise(val.prior + norm.denormalize(residual), gate, val.speeds)
+        pred = _answer_states(norm, val.prior, residual, gate, val.speeds)
     model.train()
     m = per_sample_metrics(
         pred.numpy().astype(np.float64),

@@ -130,26 +130,19 @@ def fit_yaw_rates(t: np.ndarray, heading: np.ndarray) -> np.ndarray:
     t = np.atleast_2d(np.asarray(t, dtype=np.float64))
     h = np.atleast_2d(np.asarray(heading, dtype=np.float64))
     ok = np.isfinite(t) & np.isfinite(h)
-    if ok.all() and h.shape[1] >= 2:  # the usual case, without the masking (a few µs per call)
-        tc = t - t.sum(axis=1, keepdims=True) / h.shape[1]
+    if ok.all():
         hh = np.unwrap(h, axis=1)
-        hc = hh - hh.sum(axis=1, keepdims=True) / h.shape[1]
-        den = (tc * tc).sum(axis=1)
-        good = den > 0
-        return np.where(good, (tc * hc).sum(axis=1) / np.where(good, den, 1.0), 0.0)
-    # unwrap over each row's finite headings only: a missing entry repeats the previous finite
-    # one (leading ones the first), which adds no jump and is then left out of the fit
-    idx = np.where(ok, np.arange(h.shape[1]), -1)
-    idx = np.maximum.accumulate(idx, axis=1)
-    first = np.argmax(ok, axis=1)
-    idx = np.where(idx < 0, first[:, None], idx)
-    hh = np.unwrap(np.take_along_axis(np.where(ok, h, 0.0), idx, axis=1), axis=1)
-    w = ok.astype(np.float64)
-    n = w.sum(axis=1)
-    safe_n = np.maximum(n, 1.0)
-    t0 = np.where(ok, t, 0.0)
-    tc = np.where(ok, t0 - (t0.sum(axis=1) / safe_n)[:, None], 0.0)
-    hc = np.where(ok, hh - ((hh * w).sum(axis=1) / safe_n)[:, None], 0.0)
+    else:
+        # unwrap over each row's finite headings only: a missing entry repeats the previous
+        # finite one (leading ones the first), which adds no jump and is then left out of the fit
+        idx = np.maximum.accumulate(np.where(ok, np.arange(h.shape[1]), -1), axis=1)
+        idx = np.where(idx < 0, np.argmax(ok, axis=1)[:, None], idx)
+        hh = np.unwrap(np.take_along_axis(np.where(ok, h, 0.0), idx, axis=1), axis=1)
+    n = ok.sum(axis=1)
+    safe_n = np.maximum(n, 1)[:, None]
+    t0, h0 = np.where(ok, t, 0.0), np.where(ok, hh, 0.0)
+    tc = np.where(ok, t0 - t0.sum(axis=1, keepdims=True) / safe_n, 0.0)
+    hc = np.where(ok, h0 - h0.sum(axis=1, keepdims=True) / safe_n, 0.0)
     den = (tc * tc).sum(axis=1)
     good = (n >= 2) & (den > 0)
     return np.where(good, (tc * hc).sum(axis=1) / np.where(good, den, 1.0), 0.0)
