@@ -2,7 +2,8 @@
 with the CTRA physics baseline answering the same prompts.
 
 Targets (issue: compact VLA): ≤ 5 ms per trajectory at batch 1 on one core, ≥ 1,000
-trajectories/s batched. Measured three ways: the network alone (prepared tensors), end to end
+trajectories/s batched. Measured four ways: the network alone (prepared tensors) run eagerly and
+as the runner runs it (traced and frozen), end to end
 from prompt text + decoded frame to the answer JSON texts (parse, embed — cached command —,
 forward, format), and the CTRA baseline's prompt → answer for scale. Speed does not depend on the
 weights: without ``--run`` a randomly initialised model of the default size is used.
@@ -80,29 +81,39 @@ def main() -> None:
     sp = torch.from_numpy(inputs.speeds)
     yr = torch.from_numpy(inputs.yaw_rates)
 
-    def net(n: int):
+    def eager(n: int):
         with torch.inference_mode():
             predict_physical(
                 runner.model, runner.normalizer, img[:n], txt[:n], st[:n], sp[:n], yr[:n]
             )
+
+    def net(n: int):  # what the runner calls: the traced and frozen answer path
+        with torch.inference_mode():
+            runner._policy(img[:n], txt[:n], st[:n], sp[:n], yr[:n])
 
     ctra = PhysicsBaseline("ctra")
     results = {"threads": {}}
     for threads in (1, torch.get_num_threads()):
         torch.set_num_threads(threads)
         k = iter(range(10**9))
+        one_eager = _median_ms(lambda: eager(1), args.repeats)
         one_net = _median_ms(lambda: net(1), args.repeats)
         one_e2e = _median_ms(
             lambda: runner.answer_arrays([prompts[next(k) % len(prompts)]], [frames[0]]),  # noqa: B023
             args.repeats,
         )
+        batch_eager = _median_ms(lambda: eager(args.batch), max(5, args.repeats // 20))
         batch_net = _median_ms(lambda: net(args.batch), max(5, args.repeats // 20))
         batch_e2e = _median_ms(
             lambda: runner.answer_arrays(big_prompts, big_frames), max(5, args.repeats // 20)
         )
         results["threads"][threads] = {
+            "batch1_network_eager_ms": round(one_eager, 3),
             "batch1_network_ms": round(one_net, 3),
             "batch1_end_to_end_ms": round(one_e2e, 3),
+            f"batch{args.batch}_network_eager_traj_per_s": round(
+                1000.0 * args.batch / batch_eager, 1
+            ),
             f"batch{args.batch}_network_traj_per_s": round(1000.0 * args.batch / batch_net, 1),
             f"batch{args.batch}_end_to_end_traj_per_s": round(1000.0 * args.batch / batch_e2e, 1),
         }

@@ -109,19 +109,19 @@ def _parse_agents(block: str | None) -> list[dict[str, float | str]]:
         return []
     agents = []
     for line in block.splitlines()[2:]:
-        parts = [p.strip() for p in line.split(",")]
+        parts = line.split(",")
         if len(parts) != 8:
             continue
-        try:
-            x, y, v, h, length, width = (
-                float("nan") if p == "n/a" else float(p) for p in parts[2:]
+        try:  # float() reads "nan" (and ignores the spaces)
+            x, y, v, h, length, width = map(
+                float, ",".join(parts[2:]).replace("n/a", "nan").split(",")
             )
         except ValueError:
             continue
         agents.append(
             {
-                "id": parts[0],
-                "type": parts[1],
+                "id": parts[0].strip(),
+                "type": parts[1].strip(),
                 "x": x,
                 "y": y,
                 "v": v,
@@ -195,23 +195,39 @@ def _given(value: float | str | None, clip: float) -> tuple[float, float]:
     return 1.0, _clipped(value, clip)
 
 
-def _agent_block(agents: list[dict[str, float | str]]) -> list[float]:
-    out = [0.0] * (MAX_AGENTS * AGENT_FEATURES)
-    for i, agent in enumerate(agents[:MAX_AGENTS]):
-        a = i * AGENT_FEATURES
-        h = _clipped(agent["heading"], 10.0)
-        out[a : a + 8] = (
-            1.0,
-            _clipped(agent["x"], 100.0),
-            _clipped(agent["y"], 100.0),
-            _clipped(agent["v"], 60.0),
-            math.cos(h),
-            math.sin(h),
-            _clipped(agent["length"], 30.0),
-            _clipped(agent["width"], 10.0),
+#: The numeric agent fields in state-vector order, and the range each is clipped to.
+_AGENT_FIELDS = ("x", "y", "v", "heading", "length", "width")
+_AGENT_CLIPS = np.array([100.0, 100.0, 60.0, 10.0, 30.0, 10.0])
+
+
+def _agent_blocks(inputs: Sequence[PromptInputs]) -> np.ndarray:
+    """(N, MAX_AGENTS · AGENT_FEATURES) agent features of a batch: per agent present, x, y,
+    v, cos h, sin h, length, width (each clipped; 0 where missing or not finite) and the type
+    one-hot; all zeros for an empty slot."""
+    out = np.zeros((len(inputs), MAX_AGENTS, AGENT_FEATURES))
+    where = [(i, j) for i, p in enumerate(inputs) for j in range(min(len(p.agents), MAX_AGENTS))]
+    if not where:
+        return out.reshape(len(inputs), -1)
+    agents = [inputs[i].agents[j] for i, j in where]
+    raw = [[a[k] for k in _AGENT_FIELDS] for a in agents]
+    try:
+        values = np.array(raw, dtype=np.float64)
+    except (TypeError, ValueError):  # a field that is no number (None, text) counts as missing
+        values = np.array(
+            [[v if isinstance(v, (int, float)) else math.nan for v in r] for r in raw],
+            dtype=np.float64,
         )
-        out[a + 8 + _TYPE_INDEX.get(str(agent["type"]), N_TYPE_GROUPS - 1)] = 1.0
-    return out
+    values = np.clip(np.where(np.isfinite(values), values, 0.0), -_AGENT_CLIPS, _AGENT_CLIPS)
+    rows, slots = np.array(where).T
+    heading = values[:, 3]
+    out[rows, slots, 0] = 1.0
+    out[rows, slots, 1:4] = values[:, :3]
+    out[rows, slots, 4] = np.cos(heading)
+    out[rows, slots, 5] = np.sin(heading)
+    out[rows, slots, 6:8] = values[:, 4:6]
+    types = [_TYPE_INDEX.get(str(a["type"]), N_TYPE_GROUPS - 1) for a in agents]
+    out[rows, slots, 8 + np.array(types)] = 1.0
+    return out.reshape(len(inputs), -1)
 
 
 def _goal_block(goal: dict[str, float | str | None]) -> list[float]:
@@ -249,9 +265,11 @@ def state_vectors(inputs: Sequence[PromptInputs]) -> np.ndarray:
     else:
         for i, p in enumerate(inputs):
             out[i, :h_end] = _history_block(np.asarray(p.history)[None])[0]
-    out[:, h_end:] = np.array(
-        [_agent_block(p.agents) + _goal_block(p.goal) for p in inputs], dtype=np.float32
-    ).reshape(n, STATE_DIM - h_end)
+    a_end = h_end + MAX_AGENTS * AGENT_FEATURES
+    out[:, h_end:a_end] = _agent_blocks(inputs)
+    out[:, a_end:] = np.array([_goal_block(p.goal) for p in inputs], dtype=np.float32).reshape(
+        n, GOAL_FEATURES
+    )
     return out
 
 

@@ -5,14 +5,18 @@ and answers the JSON of ``shared/DESIGN.md``; the same ``encode_inputs`` path as
 them into tensors. ``predict_batch`` answers many prompts in one forward pass (benchmarks,
 bulk use). Inference runs under ``torch.inference_mode`` and a lock: torch modules are not
 meant to be called from several threads at once, and the evaluation runs runners threaded.
-Frames go in channels-last (the CPU convolutions run about 2× faster on a batch that way).
+The whole answer path (network, motion prior, de-normalisation, cruise gate) is traced and
+frozen once per runner (``torch.jit``: convolutions pre-packed, conv + ReLU fused, no Python
+between the ops), which is what keeps batch 1 inside its few-millisecond budget; where tracing
+is unavailable the same function runs eagerly.
 """
 
 from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +24,14 @@ import numpy as np
 import torch
 
 from stylevla.compact.data import encode_inputs, image_array, load_image
+from stylevla.compact.model import CompactVLA
+from stylevla.compact.text import TEXT_DIM
 from stylevla.compact.train import load_model, predict_physical
 from stylevla.eval.runners.base import Runner, decode_data_url, last_user_turn
 from stylevla.eval.samples import EvalSample
 from stylevla.export.answer import format_answer
 from stylevla.kinematics import KINEMATIC_DT
+from stylevla.train.data import Normalizer
 
 
 class CompactRunner(Runner):
@@ -36,6 +43,7 @@ class CompactRunner(Runner):
         self.model = model.fused_for_inference()
         if threads:
             torch.set_num_threads(int(threads))
+        self._policy = _frozen_policy(self.model, self.normalizer)
         cfg = self.model.config
         super().__init__(
             f"compact:{path}",
@@ -56,10 +64,8 @@ class CompactRunner(Runner):
         batch = encode_inputs(prompts, images)
         text = self.encoder.encode(batch.commands)
         with self._lock, torch.inference_mode():
-            pred = predict_physical(
-                self.model,
-                self.normalizer,
-                torch.from_numpy(batch.images).contiguous(memory_format=torch.channels_last),
+            pred = self._policy(
+                torch.from_numpy(batch.images),
                 torch.from_numpy(text),
                 torch.from_numpy(batch.states),
                 torch.from_numpy(batch.speeds),
@@ -97,6 +103,49 @@ class CompactRunner(Runner):
         if not urls:
             raise ValueError("the compact model needs the frame: send an image_url part")
         return self.predict_batch([prompt], [decode_data_url(urls[0])])[0]
+
+
+class _Policy(torch.nn.Module):
+    """``predict_physical`` of one model and normaliser as a module (so it can be traced)."""
+
+    def __init__(self, model: torch.nn.Module, normalizer: Normalizer) -> None:
+        super().__init__()
+        self.model = model
+        self.normalizer = normalizer
+
+    def forward(self, images, text, states, speeds, yaw_rates) -> torch.Tensor:
+        return predict_physical(
+            self.model, self.normalizer, images, text, states, speeds, yaw_rates
+        )
+
+
+def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., torch.Tensor]:
+    """``predict_physical`` traced on a one-sample example and frozen for inference (the batch
+    size stays free): optimised for inference (oneDNN) where that runs this network — it does
+    not pool a map that is no multiple of 6 —, else only frozen, else the eager function."""
+    policy = _Policy(model, normalizer).eval()
+    cfg = model.config
+    example = (
+        torch.zeros(1, 3, cfg.image_size, cfg.image_size, dtype=torch.uint8),
+        torch.zeros(1, TEXT_DIM),
+        torch.zeros(1, cfg.state_dim),
+        torch.ones(1),
+        torch.zeros(1),
+    )
+    problems = []
+    with warnings.catch_warnings(), torch.inference_mode():
+        warnings.simplefilter("ignore")  # torch.jit is deprecated in favour of torch.compile
+        for freeze in (torch.jit.optimize_for_inference, torch.jit.freeze):
+            try:
+                frozen = freeze(torch.jit.trace(policy, example, check_trace=False))
+                frozen(*example)
+                return frozen
+            except Exception as exc:  # a torch without (working) jit: same answers, slower
+                problems.append(f"{freeze.__name__}: {exc}")
+    warnings.warn(
+        f"compact: tracing failed ({'; '.join(problems)}); answering eagerly", stacklevel=2
+    )
+    return policy
 
 
 def _answer(states: np.ndarray) -> str:

@@ -48,8 +48,8 @@ def parse_history(prompt: str) -> np.ndarray:
     ``n/a``): the first block of consecutive lines with six numbers. ``ValueError`` if none."""
     rows: list[list[float]] = []
     for line in prompt.splitlines():
-        if _HISTORY_ROW.match(line):
-            rows.append([math.nan if v.strip() == "n/a" else float(v) for v in line.split(",")])
+        if _HISTORY_ROW.match(line):  # float() reads "nan" (and ignores the spaces)
+            rows.append(list(map(float, line.replace("n/a", "nan").split(","))))
         elif rows:
             break
     if not rows:
