@@ -5,7 +5,8 @@ Targets (issue: compact VLA): ≤ 5 ms per trajectory at batch 1 on one core, �
 trajectories/s batched. Measured four ways: the network alone (prepared tensors) run eagerly and
 as the runner runs it (traced and frozen), end to end
 from prompt text + decoded frame to the answer JSON texts (parse, embed — cached command —,
-forward, format), and the CTRA baseline's prompt → answer for scale. Speed does not depend on the
+forward, format), and the CTRA baseline's prompt → answer for scale. Also one training step
+(batch 128) with the frames NCHW vs channels-last, side by side. Speed does not depend on the
 weights: without ``--run`` a randomly initialised model of the default size is used.
 
     python benchmarks/bench_compact.py [--export data/demo/export_bev] [--run RUN_DIR]
@@ -91,6 +92,41 @@ def main() -> None:
         with torch.inference_mode():
             runner._policy(img[:n], txt[:n], st[:n], sp[:n], yr[:n])
 
+    def train_steps(layout, threads: int) -> float:
+        """Median ms of one training step (forward, backward, AdamW) on batch 128 real frames."""
+        import stylevla.compact.model as model_module
+
+        torch.set_num_threads(threads)
+        model_module.FRAME_MEMORY_FORMAT = layout
+        torch.manual_seed(0)
+        net = CompactVLA(mcfg).train()
+        opt = torch.optim.AdamW(net.parameters(), 1e-3)
+        b = slice(0, 128)
+        target = torch.randn(len(img[b]), mcfg.horizon_steps, 5)
+
+        def step():
+            pred, gate = net.outputs(img[b].contiguous(), txt[b], st[b])
+            loss = ((pred - target) ** 2).mean() + gate.float().mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        step()
+        ms = _median_ms(step, 9)
+        model_module.FRAME_MEMORY_FORMAT = torch.channels_last
+        return ms
+
+    training = {}
+    for threads in (1, torch.get_num_threads()):
+        for _ in range(2):  # interleaved, twice: this VM's speed drifts
+            for name, layout in (
+                ("nchw", torch.contiguous_format),
+                ("channels_last", torch.channels_last),
+            ):
+                training.setdefault(f"{threads}_threads_{name}_ms", []).append(
+                    round(train_steps(layout, threads), 1)
+                )
+
     ctra = PhysicsBaseline("ctra")
     results = {"threads": {}}
     for threads in (1, torch.get_num_threads()):
@@ -127,6 +163,7 @@ def main() -> None:
             "model": str(args.run or "random weights, default size"),
             "parameters": runner.settings["parameters"],
             "image_size": size,
+            "training_step_batch128_ms": training,
             "ctra_baseline_ms_per_prompt": round(ctra_ms, 3),
             "ratio_compact_e2e_vs_ctra_batch1": round(one["batch1_end_to_end_ms"] / ctra_ms, 2),
             "target_batch1_ms": 5.0,

@@ -58,6 +58,20 @@ def test_saved_model_reloads_and_predicts_the_same(compact_run, compact_export, 
         assert parsed.ok and parsed.states.shape == (6, 5)
 
 
+def test_the_kinematic_decoder_trains_and_answers_consistent_trajectories(compact_export, tmp_path):
+    run = main_train(
+        CONFIG, compact_overrides(compact_export, tmp_path / "kin", decoder="kinematic")
+    )
+    reg = [r["loss_reg_total"] for r in read_log(run / "train_log.jsonl")]
+    assert np.mean(reg[-2:]) < 0.7 * np.mean(reg[:2])
+    runner = CompactRunner(run)
+    assert runner.model.config.decoder == "kinematic"
+    for sample in load_samples(compact_export, "test"):
+        parsed = parse_answer(runner.predict(sample), 3.0)
+        assert parsed.ok and np.isfinite(parsed.states).all()
+        assert np.all(parsed.states[:, 2] >= 0)  # integrated speeds: it never reverses
+
+
 def test_resume_continues_the_same_loss_curve(compact_export, tmp_path):
     full = tmp_path / "full"
     opts = dict(max_steps=10, save_steps=5, logging_steps=1, save_total_limit=3, mirror_prob=0.5)

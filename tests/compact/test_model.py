@@ -1,5 +1,5 @@
-"""The compact network's pieces on small real tensors: the cruise gate, the frame crop, and the
-network folded for inference."""
+"""The compact network's pieces on small real tensors: the cruise gate, the frame crop, the
+kinematic decoder's rollout, and the network folded for inference."""
 
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ from stylevla.compact.model import (
     CompactVLA,
     apply_cruise,
     cruise_mask,
+    kinematic_rollout,
+    motion_prior,
 )
 from stylevla.compact.prompt_inputs import STATE_DIM
 from stylevla.compact.text import TEXT_DIM
@@ -113,7 +115,6 @@ def test_the_folded_network_answers_as_the_trained_one_on_channels_last_frames()
 
 
 def test_a_mirrored_training_sample_is_the_scene_seen_from_the_other_side():
-    from stylevla.compact.model import motion_prior
     from stylevla.compact.train import _mirrored, _Tensors
     from stylevla.train.data import Normalizer
 
@@ -132,11 +133,13 @@ def test_a_mirrored_training_sample_is_the_scene_seen_from_the_other_side():
         target=target,
         current=torch.zeros(n, 5),
         speeds=speeds,
+        yaw_rates=yaw,
         cruise=torch.zeros(n),
     )
     flip = torch.tensor([True, False, True])
     out = _mirrored(batch, flip, norm)
     torch.testing.assert_close(out.prior[flip], motion_prior(speeds, -yaw, 6)[flip])
+    torch.testing.assert_close(out.yaw_rates, torch.where(flip, -yaw, yaw))
     assert torch.equal(out.images[0], batch.images[0].flip(-1))
     assert torch.equal(out.images[1], batch.images[1]) and torch.equal(
         out.states[1], batch.states[1]
@@ -146,5 +149,50 @@ def test_a_mirrored_training_sample_is_the_scene_seen_from_the_other_side():
     )
     torch.testing.assert_close(out.target_norm, norm.normalize(out.target - out.prior).float())
     back = _mirrored(out, flip, norm)
-    for name in ("images", "states", "prior", "target", "target_norm"):
+    for name in ("images", "states", "prior", "target", "target_norm", "yaw_rates"):
         torch.testing.assert_close(getattr(back, name), getattr(batch, name))
+
+
+def test_the_kinematic_rollout_of_constant_controls_is_the_closed_form():
+    torch.manual_seed(0)
+    v0, w = 15.0 * torch.rand(6), 0.3 * torch.randn(6)
+    zero = torch.zeros(6)
+    turning = kinematic_rollout(v0, zero, w, torch.zeros(6, 6), w[:, None].expand(6, 6))
+    assert torch.allclose(turning, motion_prior(v0, w, 6), atol=5e-3)  # the CTRV arc, to 5 mm
+    a = torch.full((6,), 0.8)
+    straight = kinematic_rollout(v0, a, zero, a[:, None].expand(6, 6), torch.zeros(6, 6))
+    t = 0.5 * torch.arange(1, 7)
+    assert torch.allclose(straight[..., 0], v0[:, None] * t + 0.4 * t * t, atol=1e-4)
+    assert torch.allclose(straight[..., 2], v0[:, None] + 0.8 * t, atol=1e-5)
+    assert torch.equal(straight[..., 3], a[:, None].expand(6, 6))
+    braking = kinematic_rollout(
+        torch.tensor([2.0]),
+        torch.tensor([-3.0]),
+        torch.zeros(1),
+        torch.full((1, 6), -3.0),
+        torch.zeros(1, 6),
+    )
+    assert torch.all(braking[0, :, 2] >= 0) and braking[0, -1, 2] == 0  # it stops, no reversing
+    assert torch.all(torch.diff(braking[0, :, 0]) >= 0)
+
+
+def test_the_kinematic_decoder_trains_its_controls_through_the_rollout():
+    model = CompactVLA(CompactModelConfig(decoder="kinematic"))
+    inputs = (
+        torch.randint(0, 256, (4, 3, 96, 96), dtype=torch.uint8),
+        torch.randn(4, TEXT_DIM),
+        torch.randn(4, STATE_DIM),
+    )
+    controls, _ = model.outputs(*inputs)
+    assert controls.shape == (4, 6, 2)
+    states = kinematic_rollout(
+        torch.full((4,), 10.0),
+        torch.zeros(4),
+        torch.zeros(4),
+        controls[..., 0],
+        0.25 * controls[..., 1],
+    )
+    states[..., 1].sum().backward()
+    assert model.decoder[-1].weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="decoder must be one of"):
+        CompactModelConfig(decoder="diffusion")

@@ -12,6 +12,10 @@ Design:
   over a constant speed and turn rate rollout in the ego frame (``motion_prior``: the current
   speed, the yaw rate fitted to the history as the CTRA baseline does), in the units of the run's ``Normalizer`` (fitted on the residuals), so most of
   the motion is physics and the network learns what the style and the scene change;
+  or, with ``decoder: kinematic``, the acceleration and yaw rate at each 2 Hz mark as offsets
+  from the prior's (a = 0, the fitted yaw rate), integrated into the states
+  (``kinematic_rollout``): positions, speeds and headings then agree with each other by
+  construction and the network has 2 numbers per step to get right instead of 5;
 - cruise gate (``cruise_gate``): a small head on the fused features (detached, and built after
   everything else, so the regression trains exactly as without it) giving the logit that the
   planner keeps its speed exactly (every 2 Hz acceleration 0, the speed constant — about a fifth
@@ -29,8 +33,9 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import Tensor, nn
 
-from stylevla.compact.prompt_inputs import STATE_DIM
+from stylevla.compact.prompt_inputs import HISTORY_FEATURES, STATE_DIM
 from stylevla.compact.text import TEXT_DIM
+from stylevla.dataset.instance import HISTORY_STEPS
 from stylevla.kinematics import KINEMATIC_DT
 
 #: Floor of a state feature's std, and the range standardised features are clipped to: a
@@ -38,6 +43,18 @@ from stylevla.kinematics import KINEMATIC_DT
 #: huge input when it does occur at test time.
 STD_FLOOR = 0.1
 Z_CLIP = 5.0
+
+
+#: The action decoders: residual states over the motion prior, or controls (acceleration and
+#: yaw rate at each 2 Hz mark) integrated into states by ``kinematic_rollout``.
+DECODERS = ("states", "kinematic")
+#: Units of the kinematic decoder's outputs: one unit is this much acceleration / yaw rate.
+CONTROL_SCALE_A = 1.0  # m/s²
+CONTROL_SCALE_W = 0.25  # rad/s
+#: Integration substeps per 0.5 s of ``kinematic_rollout``.
+ROLLOUT_SUBSTEPS = 5
+#: Index, in the raw state vector, of the current acceleration (last history row's a).
+CURRENT_ACCEL_INDEX = (HISTORY_STEPS - 1) * HISTORY_FEATURES + 3
 
 
 @dataclass(frozen=True)
@@ -55,8 +72,11 @@ class CompactModelConfig:
     state_dim: int = STATE_DIM
     cruise_gate: bool = True
     image_crop: tuple[float, float, float, float] | None = None
+    decoder: str = "states"  #: "states" (residual states) or "kinematic" (a, ω controls)
 
     def __post_init__(self) -> None:
+        if self.decoder not in DECODERS:
+            raise ValueError(f"decoder must be one of {DECODERS}, got {self.decoder!r}")
         crop = self.image_crop
         if crop is not None:
             if len(crop) != 4:
@@ -85,6 +105,10 @@ class CompactModelConfig:
             data["image_crop"] = tuple(float(c) for c in data["image_crop"])
         return cls(**data)
 
+
+#: Layout of the frames going into the convolutions (``benchmarks/bench_compact.py`` times
+#: training steps with both layouts side by side).
+FRAME_MEMORY_FORMAT = torch.channels_last
 
 #: Width of the cruise gate's hidden layer.
 GATE_HIDDEN = 64
@@ -137,6 +161,72 @@ def motion_prior(
     return prior
 
 
+def kinematic_rollout(
+    current_speed: Tensor,
+    current_accel: Tensor,
+    yaw_rate_now: Tensor,
+    accel: Tensor,
+    yaw_rate: Tensor,
+    dt: float = KINEMATIC_DT,
+    substeps: int = ROLLOUT_SUBSTEPS,
+) -> Tensor:
+    """(B, T, 5) states in the ego frame from controls at the 2 Hz marks: acceleration and yaw
+    rate (B, T) vary linearly between the marks, starting from their current values (B,), and
+    are integrated (midpoint rule, ``substeps`` per ``dt``) into speed, heading and position;
+    the vehicle does not reverse (speed floored at 0). Differentiable, so the loss on states
+    trains the controls."""
+    b = accel.shape[0]
+    frac = torch.arange(1, substeps + 1, device=accel.device, dtype=accel.dtype) / substeps
+
+    def fine(now: Tensor, marks: Tensor) -> Tensor:  # (B, T · substeps) at the substep ends
+        start = torch.cat([now.reshape(-1, 1).to(marks.dtype), marks[:, :-1]], dim=1)
+        return (start.unsqueeze(-1) + (marks - start).unsqueeze(-1) * frac).reshape(b, -1)
+
+    h = dt / substeps
+    a = fine(current_accel, accel)
+    w = fine(yaw_rate_now, yaw_rate)
+    a_prev = torch.cat([current_accel.reshape(-1, 1).to(a.dtype), a[:, :-1]], dim=1)
+    w_prev = torch.cat([yaw_rate_now.reshape(-1, 1).to(w.dtype), w[:, :-1]], dim=1)
+    v0 = current_speed.reshape(-1, 1).to(a.dtype)
+    v = (v0 + torch.cumsum(0.5 * (a + a_prev) * h, dim=1)).clamp_min(0.0)
+    heading = torch.cumsum(0.5 * (w + w_prev) * h, dim=1)
+    v_mid = 0.5 * (v + torch.cat([v0, v[:, :-1]], dim=1))
+    h_prev = torch.cat([torch.zeros_like(heading[:, :1]), heading[:, :-1]], dim=1)
+    h_mid = 0.5 * (heading + h_prev)
+    x = torch.cumsum(v_mid * torch.cos(h_mid) * h, dim=1)
+    y = torch.cumsum(v_mid * torch.sin(h_mid) * h, dim=1)
+    marks = slice(substeps - 1, None, substeps)
+    hd = heading[:, marks]
+    return torch.stack(
+        [x[:, marks], y[:, marks], v[:, marks], accel, torch.atan2(torch.sin(hd), torch.cos(hd))],
+        dim=-1,
+    )
+
+
+def decode_states(
+    config: CompactModelConfig,
+    raw: Tensor,
+    prior: Tensor,
+    denormalize,
+    speeds: Tensor,
+    yaw_rates: Tensor,
+    current_accel: Tensor,
+) -> Tensor:
+    """(B, T, 5) physical states from the decoder's output: prior + de-normalised residual
+    (``states``), or the rollout of prior controls (a = 0, the fitted yaw rate) plus the
+    predicted control offsets (``kinematic``)."""
+    if config.decoder == "states":
+        return prior + denormalize(raw).to(raw.dtype)
+    w0 = yaw_rates.reshape(-1, 1).to(raw.dtype)
+    return kinematic_rollout(
+        speeds,
+        current_accel,
+        yaw_rates,
+        CONTROL_SCALE_A * raw[..., 0],
+        w0 + CONTROL_SCALE_W * raw[..., 1],
+    )
+
+
 class CompactVLA(nn.Module):
     """Frame + command embedding + state vector → normalised residual states (B, T, 5)."""
 
@@ -166,7 +256,7 @@ class CompactVLA(nn.Module):
             nn.Dropout(cfg.dropout),
             nn.Linear(cfg.hidden, cfg.hidden),
             nn.ReLU(),
-            nn.Linear(cfg.hidden, cfg.horizon_steps * 5),
+            nn.Linear(cfg.hidden, cfg.horizon_steps * self.outputs_per_step),
         )
         self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
         self.register_buffer("state_std", torch.ones(cfg.state_dim))
@@ -176,6 +266,11 @@ class CompactVLA(nn.Module):
                 self.gate = nn.Sequential(
                     nn.Linear(fused, GATE_HIDDEN), nn.ReLU(), nn.Linear(GATE_HIDDEN, 1)
                 )
+
+    @property
+    def outputs_per_step(self) -> int:
+        """5 residual states, or 2 controls (acceleration, yaw rate) per 2 Hz mark."""
+        return 5 if self.config.decoder == "states" else 2
 
     def set_state_stats(self, mean: Tensor, std: Tensor) -> None:
         """Standardisation of the state vector (fitted on the training split)."""
@@ -206,7 +301,7 @@ class CompactVLA(nn.Module):
         (B, STATE_DIM) raw. Returns the normalised residual (B, T, 5) and the cruise gate's
         logit (B,) (None without a gate). The frame goes to the convolutions channels-last
         (on a CPU about 1.4× faster to train and ~2× faster to answer a batch than NCHW)."""
-        image = image.contiguous(memory_format=torch.channels_last)
+        image = image.contiguous(memory_format=FRAME_MEMORY_FORMAT)
         if image.dtype == torch.uint8:
             image = image.float() / 255.0
         z = torch.cat(
@@ -219,7 +314,7 @@ class CompactVLA(nn.Module):
             ],
             dim=-1,
         )
-        residual = self.decoder(z).reshape(-1, self.config.horizon_steps, 5)
+        residual = self.decoder(z).reshape(-1, self.config.horizon_steps, self.outputs_per_step)
         gate = None if self.gate is None else self.gate(z.detach()).reshape(-1)
         return residual, gate
 

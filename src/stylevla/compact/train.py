@@ -42,10 +42,12 @@ import torch
 
 from stylevla.compact.data import CompactSplit, load_split
 from stylevla.compact.model import (
+    CURRENT_ACCEL_INDEX,
     CompactModelConfig,
     CompactVLA,
     apply_cruise,
     cruise_mask,
+    decode_states,
     motion_prior,
 )
 from stylevla.compact.prompt_inputs import MIRROR_SIGNS
@@ -88,6 +90,7 @@ class CompactConfig:
     dropout: float = CompactModelConfig.dropout
     cruise_gate: bool = CompactModelConfig.cruise_gate
     image_crop: tuple[float, float, float, float] | None = CompactModelConfig.image_crop
+    decoder: str = CompactModelConfig.decoder
     # ---- optimisation
     lr: float = 2e-3
     w_lr: float = 1e-2  #: learnable log-variance w_reg
@@ -99,6 +102,9 @@ class CompactConfig:
     max_grad_norm: float = 1.0
     gate_weight: float = 1.0  #: weight of the cruise gate's cross-entropy
     mirror_prob: float = 0.0  #: probability of mirroring a training sample left to right
+    #: the residual normaliser's statistics per (step, component), or per component pooled
+    #: over the steps (errors then weigh the same in metres at every step)
+    normalize_per_step: bool = True
     # ---- bookkeeping
     seed: int = 0
     logging_steps: int = 20
@@ -168,6 +174,7 @@ class _Tensors:
     target: torch.Tensor
     current: torch.Tensor
     speeds: torch.Tensor
+    yaw_rates: torch.Tensor
     cruise: torch.Tensor  #: (N,) float 1 where the answer keeps its speed exactly
 
     def take(self, idx: torch.Tensor) -> _Tensors:
@@ -189,6 +196,7 @@ def _tensors(split: CompactSplit, encoder: CommandEncoder, steps: int) -> _Tenso
         target=target,
         current=torch.from_numpy(split.current).float(),
         speeds=torch.from_numpy(b.speeds).float(),
+        yaw_rates=torch.from_numpy(b.yaw_rates).float(),
         cruise=cruise_mask(target).float(),
     )
 
@@ -215,6 +223,7 @@ def _mirrored(batch: _Tensors, flip: torch.Tensor, norm: Normalizer) -> _Tensors
         prior=torch.where(f.unsqueeze(-1), batch.prior * _MIRROR_OUT, batch.prior),
         target=torch.where(f.unsqueeze(-1), batch.target * _MIRROR_OUT, batch.target),
         current=torch.where(f, batch.current * _MIRROR_OUT, batch.current),
+        yaw_rates=torch.where(flip, -batch.yaw_rates, batch.yaw_rates),
     )
     return _normalise(out, norm)
 
@@ -224,14 +233,28 @@ def predict_physical(
 ) -> torch.Tensor:
     """(B, T, 5) physical states: the motion prior plus the de-normalised residual, with the
     exact velocity-keeping profile where the cruise gate is on."""
-    residual, gate = model.outputs(images, text, states)
-    prior = motion_prior(speeds, yaw_rates, model.config.horizon_steps).to(residual.device)
-    return _answer_states(norm, prior, residual, gate, speeds)
+    raw, gate = model.outputs(images, text, states)
+    prior = motion_prior(speeds, yaw_rates, model.config.horizon_steps).to(raw.device)
+    return _answer_states(model, norm, raw, gate, prior, states, speeds, yaw_rates)
 
 
-def _answer_states(norm: Normalizer, prior, residual, gate, speeds) -> torch.Tensor:
-    """Prior + de-normalised residual, velocity keeping where the gate is on."""
-    return apply_cruise(prior + norm.denormalize(residual).to(residual.dtype), gate, speeds)
+def _decoded(model: CompactVLA, norm: Normalizer, raw, prior, states, speeds, yaw_rates):
+    """The decoder's physical states (``decode_states``; the current acceleration read from
+    the raw state vector, as the prompt gives it)."""
+    return decode_states(
+        model.config,
+        raw,
+        prior,
+        norm.denormalize,
+        speeds,
+        yaw_rates,
+        states[:, CURRENT_ACCEL_INDEX].float(),
+    )
+
+
+def _answer_states(model, norm, raw, gate, prior, states, speeds, yaw_rates) -> torch.Tensor:
+    """The decoded states, velocity keeping where the gate is on."""
+    return apply_cruise(_decoded(model, norm, raw, prior, states, speeds, yaw_rates), gate, speeds)
 
 
 # --------------------------------------------------------------------------- saving
@@ -305,8 +328,10 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
         return {}
     model.eval()
     with torch.no_grad():
-        residual, gate = model.outputs(val.images, val.text, val.states)
-        pred = _answer_states(norm, val.prior, residual, gate, val.speeds)
+        raw, gate = model.outputs(val.images, val.text, val.states)
+        pred = _answer_states(
+            model, norm, raw, gate, val.prior, val.states, val.speeds, val.yaw_rates
+        )
     model.train()
     m = per_sample_metrics(
         pred.numpy().astype(np.float64),
@@ -381,7 +406,7 @@ def train_compact(
     encoder.warm(train_split.inputs.commands + (val_split.inputs.commands if val_split else []))
     encoder.save(run_dir / EMBEDDINGS_NAME)
     data = _tensors(train_split, encoder, steps_t)
-    norm = Normalizer().fit((data.target - data.prior).numpy())
+    norm = Normalizer(per_step=cfg.normalize_per_step).fit((data.target - data.prior).numpy())
     norm.save(run_dir / NORMALIZER_NAME)
     data = _normalise(data, norm)
     val = _normalise(_tensors(val_split, encoder, steps_t), norm) if val_split is not None else None
@@ -439,7 +464,11 @@ def train_compact(
             if cfg.mirror_prob > 0:
                 batch = _mirrored(batch, torch.rand(len(idx)) < cfg.mirror_prob, norm)
             pred, gate = model.outputs(batch.images, batch.text, batch.states)
-            phys = batch.prior + norm.denormalize(pred)
+            phys = _decoded(
+                model, norm, pred, batch.prior, batch.states, batch.speeds, batch.yaw_rates
+            )
+            if model.config.decoder != "states":  # the loss reads normalised residual states
+                pred = norm.normalize(phys - batch.prior).float()
             loss, logs = loss_fn(
                 pred_states=pred,
                 target_states=batch.target_norm,
