@@ -61,7 +61,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--time-limit-min", type=float, default=15.0)
     ap.add_argument("overrides", nargs="*", help="key=value for the compact config")
-    args = ap.parse_args()
+    args = ap.parse_intermixed_args()  # key=value after --out too
     data = args.data_dir
     out = args.out or data / "compact_quality"
     seen, held = data / "export_bev", data / "export_bev_heldout"

@@ -12,7 +12,7 @@ from stylevla.compact.train import predict_physical
 from stylevla.train.data import Normalizer
 
 
-@pytest.mark.parametrize("image_size", [96, 40])  # 40: a map the oneDNN pool cannot take
+@pytest.mark.parametrize("image_size", [96, 40])  # 40: a 3 × 3 map, not the default 6 × 6
 def test_the_frozen_policy_answers_as_the_eager_model_at_any_batch_size(image_size):
     torch.manual_seed(0)
     model = CompactVLA(CompactModelConfig(image_size=image_size)).eval()

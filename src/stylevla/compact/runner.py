@@ -6,9 +6,10 @@ them into tensors. ``predict_batch`` answers many prompts in one forward pass (b
 bulk use). Inference runs under ``torch.inference_mode`` and a lock: torch modules are not
 meant to be called from several threads at once, and the evaluation runs runners threaded.
 The whole answer path (network, motion prior, de-normalisation, cruise gate) is traced and
-frozen once per runner (``torch.jit``: convolutions pre-packed, conv + ReLU fused, no Python
-between the ops), which is what keeps batch 1 inside its few-millisecond budget; where tracing
-is unavailable the same function runs eagerly.
+frozen once per runner (``torch.jit.freeze``: weights inlined as constants, batch norm folded,
+no Python between the ops), which halves the batch-1 time; where tracing is unavailable the
+same function runs eagerly. (``torch.jit.optimize_for_inference`` on top was measured slower here:
+0.83–1.10 vs 0.70–1.00 ms at batch 1, docs/benchmarks.md.)
 """
 
 from __future__ import annotations
@@ -121,8 +122,7 @@ class _Policy(torch.nn.Module):
 
 def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., torch.Tensor]:
     """``predict_physical`` traced on a one-sample example and frozen for inference (the batch
-    size stays free): optimised for inference (oneDNN) where that runs this network — it does
-    not pool a map that is no multiple of 6 —, else only frozen, else the eager function."""
+    size stays free), or the eager function where tracing fails."""
     policy = _Policy(model, normalizer).eval()
     cfg = model.config
     example = (
@@ -132,19 +132,15 @@ def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., t
         torch.ones(1),
         torch.zeros(1),
     )
-    problems = []
     with warnings.catch_warnings(), torch.inference_mode():
         warnings.simplefilter("ignore")  # torch.jit is deprecated in favour of torch.compile
-        for freeze in (torch.jit.optimize_for_inference, torch.jit.freeze):
-            try:
-                frozen = freeze(torch.jit.trace(policy, example, check_trace=False))
-                frozen(*example)
-                return frozen
-            except Exception as exc:  # a torch without (working) jit: same answers, slower
-                problems.append(f"{freeze.__name__}: {exc}")
-    warnings.warn(
-        f"compact: tracing failed ({'; '.join(problems)}); answering eagerly", stacklevel=2
-    )
+        try:
+            frozen = torch.jit.freeze(torch.jit.trace(policy, example, check_trace=False))
+            frozen(*example)
+            return frozen
+        except Exception as exc:  # a torch without (working) jit: same answers, slower
+            problem = exc
+    warnings.warn(f"compact: tracing failed ({problem}); answering eagerly", stacklevel=2)
     return policy
 
 
