@@ -13,7 +13,7 @@ mirror_prob: 0.0          # left-right mirror augmentation (measured: no gain on
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4
-epochs: 20                # 1,900 steps on 12,143 samples (500 scenarios): 271 s here; 45 epochs no better (docs/compact.md)
+epochs: 20                # 1,900 steps on 500 scenarios (271 s here), 2,980 on 800 (398 s); 45 no better (docs/compact.md)
 batch_size: 128
 warmup_ratio: 0.03
 seed: 0
