@@ -2,14 +2,15 @@
 
 Given a built and rendered DATA_DIR (e.g. ``stylevla build bundled synthetic:300:7`` +
 ``stylevla render --views bev``), this script
-1. exports BEV instruction data twice with the same split: training paraphrases, and held-out
-   paraphrases on val/test (``--held-out-commands``);
+1. exports instruction data of the view (``--view``, BEV by default; FPV trains
+   ``configs/train/compact_fpv.yaml``) twice with the same split: training paraphrases, and
+   held-out paraphrases on val/test (``--held-out-commands``);
 2. runs ``stylevla ablate`` with REG vs REG+PIKC (same seed, data and order; each run capped at
    ``time_limit_min`` of wall clock, 15 by default) and evaluates both on the test split;
 3. evaluates the REG+PIKC model on the held-out-command test split, and the four baselines;
 4. writes one side-by-side report and prints a JSON summary with every target checked.
 
-    python benchmarks/compact_quality.py DATA_DIR [--out OUT_DIR] [--time-limit-min 15]
+    python benchmarks/compact_quality.py DATA_DIR [--view bev|fpv] [--out OUT_DIR] [--time-limit-min 15]
 """
 
 from __future__ import annotations
@@ -58,20 +59,22 @@ def overall(run_dir: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("data_dir", type=Path)
+    ap.add_argument("--view", choices=("bev", "fpv"), default="bev")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--time-limit-min", type=float, default=15.0)
     ap.add_argument("overrides", nargs="*", help="key=value for the compact config")
     args = ap.parse_intermixed_args()  # key=value after --out too
     data = args.data_dir
-    out = args.out or data / "compact_quality"
-    seen, held = data / "export_bev", data / "export_bev_heldout"
+    view = args.view
+    out = args.out or data / ("compact_quality" if view == "bev" else f"compact_quality_{view}")
+    seen, held = data / f"export_{view}", data / f"export_{view}_heldout"
     if not (seen / "export_meta.json").is_file():
-        sh(BIN, "export", data, "--out", seen, "--view", "bev")
+        sh(BIN, "export", data, "--out", seen, "--view", view)
     if not (held / "export_meta.json").is_file():
-        sh(BIN, "export", data, "--out", held, "--view", "bev", "--held-out-commands")
+        sh(BIN, "export", data, "--out", held, "--view", view, "--held-out-commands")
     started = time.time()
     sh(
-        BIN, "ablate", "--config", "configs/train/compact_bev.yaml",
+        BIN, "ablate", "--config", f"configs/train/compact_{view}.yaml",
         "--variants", "reg+pikc,reg", "--out", out / "ablation",
         f"export_dir={seen}", f"time_limit_min={args.time_limit_min}", *args.overrides,
     )  # fmt: skip
@@ -110,6 +113,7 @@ def main() -> None:
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.machine()}, {subprocess.getoutput('nproc')} cores",
         "data_dir": str(data),
+        "view": view,
         "samples": {k: v["samples"] for k, v in export_meta["split_report"].items()},
         "train": train_meta,
         "wall_s_ablation_and_evals": round(time.time() - started, 1),

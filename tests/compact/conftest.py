@@ -1,4 +1,5 @@
-"""Fixtures of the compact-VLA tests: one small real BEV export and one trained model."""
+"""Fixtures of the compact-VLA tests: one small real dataset, its BEV and FPV exports and one
+trained model."""
 
 from __future__ import annotations
 
@@ -10,11 +11,24 @@ from ..export.conftest import build_export_data
 
 
 @pytest.fixture(scope="session")
-def compact_export(tmp_path_factory):
+def compact_data(tmp_path_factory):
+    """DATA_DIR of a small dataset with BEV and FPV renders."""
+    return build_export_data(tmp_path_factory.mktemp("compact_data"), n_scenarios=8, steps=2)
+
+
+@pytest.fixture(scope="session")
+def compact_export(compact_data, tmp_path_factory):
     """EXPORT_DIR of a small BEV export (3 s horizon, train/val/test)."""
-    data = build_export_data(tmp_path_factory.mktemp("compact_data"), n_scenarios=8, steps=2)
     out = tmp_path_factory.mktemp("compact_export")
-    export_dataset(data.data_dir, out, view="bev", horizon=3.0, ratios=(0.6, 0.2, 0.2))
+    export_dataset(compact_data.data_dir, out, view="bev", horizon=3.0, ratios=(0.6, 0.2, 0.2))
+    return out
+
+
+@pytest.fixture(scope="session")
+def compact_fpv_export(compact_data, tmp_path_factory):
+    """EXPORT_DIR of the same data as FPV (no agent table in the prompt)."""
+    out = tmp_path_factory.mktemp("compact_fpv_export")
+    export_dataset(compact_data.data_dir, out, view="fpv", horizon=3.0, ratios=(0.6, 0.2, 0.2))
     return out
 
 

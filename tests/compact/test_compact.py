@@ -95,6 +95,23 @@ def test_resume_continues_the_same_loss_curve(compact_export, tmp_path):
         torch.testing.assert_close(pa.float(), pb.float(), rtol=0, atol=2e-3)
 
 
+def test_the_fpv_config_trains_on_fpv_frames_and_answers_valid_trajectories(
+    compact_fpv_export, tmp_path
+):
+    out = main_train(
+        "configs/train/compact_fpv.yaml",
+        compact_overrides(compact_fpv_export, tmp_path / "fpv", max_steps=10, save_steps=10),
+    )
+    cfg = json.loads((out / "final" / "compact_config.json").read_text())
+    assert cfg["view"] == "fpv" and cfg["export_dir"] == str(compact_fpv_export)
+    samples = load_samples(compact_fpv_export, "test")
+    assert samples and all("fpv" in str(s.image_path) for s in samples)
+    runner = CompactRunner(out)
+    for s in samples:
+        parsed = parse_answer(runner.predict(s), 3.0)
+        assert parsed.ok and parsed.states.shape == (6, 5) and np.isfinite(parsed.states).all()
+
+
 def test_unknown_style_word_still_gives_a_valid_trajectory(compact_run, compact_export):
     runner = CompactRunner(compact_run)
     sample = load_samples(compact_export, "test")[0]
@@ -137,6 +154,8 @@ def test_config_errors_are_clear(compact_export, tmp_path):
         main_train(CONFIG, [f"out_dir={tmp_path}"])
     with pytest.raises(ValueError, match="unknown config key"):
         main_train(CONFIG, compact_overrides(compact_export, tmp_path, lora_r=8))
+    with pytest.raises(ValueError, match="is a BEV export but the config says view: fpv"):
+        main_train("configs/train/compact_fpv.yaml", compact_overrides(compact_export, tmp_path))
 
 
 def test_ablation_trains_each_variant_once_and_writes_one_table(compact_export, tmp_path):

@@ -23,6 +23,7 @@ from stylevla.compact.prompt_inputs import PromptInputs, parse_prompt, state_vec
 from stylevla.eval.runners.baselines import fit_yaw_rate, fit_yaw_rates
 from stylevla.eval.samples import load_samples
 from stylevla.export.answer import parse_answer_strict
+from stylevla.export.llava import META_NAME
 
 #: Bound of the history's fitted yaw rate used by the motion prior (rad/s): a noisy fit on a
 #: slow vehicle must not make the prior spin.
@@ -163,7 +164,7 @@ def _read_cache(path: Path) -> CompactSplit:
 def _cache_path(
     cache_dir: Path, export_dir: Path, split: str, size: int, crop: Crop | None
 ) -> Path:
-    meta = export_dir / "export_meta.json"
+    meta = export_dir / META_NAME
     stamp = meta.read_bytes() if meta.is_file() else str(export_dir.resolve()).encode()
     view = f"|{split}|{size}|v{CACHE_VERSION}" + ("" if crop is None else f"|crop{list(crop)}")
     key = hashlib.sha256(stamp + view.encode()).hexdigest()[:16]

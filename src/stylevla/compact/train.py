@@ -54,6 +54,7 @@ from stylevla.compact.prompt_inputs import MIRROR_SIGNS
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
+from stylevla.export.llava import META_NAME
 from stylevla.kinematics import KINEMATIC_DT
 from stylevla.train.config import COMPACT_MODEL, config_from_dict, load_config_dict
 from stylevla.train.data import NORMALIZER_NAME, Normalizer
@@ -372,6 +373,20 @@ def _resume_path(cfg: CompactConfig, run_dir: Path) -> Path | None:
     return path
 
 
+def check_export_view(cfg: CompactConfig) -> None:
+    """Refuse an export of the other view: a BEV config on FPV frames (or the reverse) would train
+    without error on inputs it was not set up for."""
+    meta = Path(cfg.export_dir) / META_NAME
+    if not meta.is_file():
+        return  # load_split says what is missing
+    view = json.loads(meta.read_text()).get("settings", {}).get("view")
+    if view is not None and view != cfg.view:
+        raise ValueError(
+            f"{cfg.export_dir} is a {view.upper()} export but the config says view: {cfg.view} "
+            f"(configs/train/compact_{view}.yaml trains {view.upper()} exports)"
+        )
+
+
 def train_compact(
     cfg: CompactConfig, progress: Callable[[int, int, dict[str, float]], None] | None = None
 ) -> Path:
@@ -380,6 +395,7 @@ def train_compact(
     ``progress(step, total, last_logs)`` is called after every optimiser step."""
     if cfg.export_dir is None:
         raise ValueError("export_dir is not set (export_dir=PATH on the command line)")
+    check_export_view(cfg)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     run_dir = Path(cfg.out_dir)
