@@ -10,7 +10,7 @@ image_size: 96
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4
-epochs: 25                # ~1,400 steps on 7,200 samples: inside the 15-minute budget here
+epochs: 20                # 1,900 steps on 500 scenarios (236 s here; docs/compact.md: FPV against BEV)
 batch_size: 128
 warmup_ratio: 0.03
 seed: 0
