@@ -23,6 +23,8 @@ import sys
 import time
 from pathlib import Path
 
+from stylevla.export.llava import META_NAME, VIEWS, read_export_meta
+
 BIN = Path(sys.executable).parent / "stylevla"
 BASELINES = ("ground-truth", "constant-velocity", "constant-acceleration", "ctra")
 
@@ -59,7 +61,7 @@ def overall(run_dir: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("data_dir", type=Path)
-    ap.add_argument("--view", choices=("bev", "fpv"), default="bev")
+    ap.add_argument("--view", choices=VIEWS, default="bev")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--time-limit-min", type=float, default=15.0)
     ap.add_argument("overrides", nargs="*", help="key=value for the compact config")
@@ -68,9 +70,9 @@ def main() -> None:
     view = args.view
     out = args.out or data / ("compact_quality" if view == "bev" else f"compact_quality_{view}")
     seen, held = data / f"export_{view}", data / f"export_{view}_heldout"
-    if not (seen / "export_meta.json").is_file():
+    if not (seen / META_NAME).is_file():
         sh(BIN, "export", data, "--out", seen, "--view", view)
-    if not (held / "export_meta.json").is_file():
+    if not (held / META_NAME).is_file():
         sh(BIN, "export", data, "--out", held, "--view", view, "--held-out-commands")
     started = time.time()
     sh(
@@ -108,7 +110,7 @@ def main() -> None:
     best = res["compact (reg+pikc)"]
     gt = res["baseline:ground-truth"]
     train_meta = json.loads((main_run / "run_meta.json").read_text())
-    export_meta = json.loads((seen / "export_meta.json").read_text())
+    export_meta = read_export_meta(seen)
     summary = {
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.machine()}, {subprocess.getoutput('nproc')} cores",

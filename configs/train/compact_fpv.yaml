@@ -10,7 +10,7 @@ image_size: 96
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4
-epochs: 20                # 1,900 steps on 500 scenarios (236 s here; docs/compact.md: FPV against BEV)
+epochs: 20                # 1,900 steps on 500 scenarios (236 s here), 2,980 on 800 (349 s); docs/compact.md
 batch_size: 128
 warmup_ratio: 0.03
 seed: 0

@@ -54,7 +54,7 @@ from stylevla.compact.prompt_inputs import MIRROR_SIGNS
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
-from stylevla.export.llava import META_NAME
+from stylevla.export.llava import read_export_meta
 from stylevla.kinematics import KINEMATIC_DT
 from stylevla.train.config import COMPACT_MODEL, config_from_dict, load_config_dict
 from stylevla.train.data import NORMALIZER_NAME, Normalizer
@@ -376,10 +376,7 @@ def _resume_path(cfg: CompactConfig, run_dir: Path) -> Path | None:
 def check_export_view(cfg: CompactConfig) -> None:
     """Refuse an export of the other view: a BEV config on FPV frames (or the reverse) would train
     without error on inputs it was not set up for."""
-    meta = Path(cfg.export_dir) / META_NAME
-    if not meta.is_file():
-        return  # load_split says what is missing
-    view = json.loads(meta.read_text()).get("settings", {}).get("view")
+    view = read_export_meta(cfg.export_dir).get("settings", {}).get("view")
     if view is not None and view != cfg.view:
         raise ValueError(
             f"{cfg.export_dir} is a {view.upper()} export but the config says view: {cfg.view} "

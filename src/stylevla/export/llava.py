@@ -22,6 +22,7 @@ Design:
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import shutil
@@ -72,6 +73,13 @@ _COLUMNS = [
     "fpv_path",
 ]
 _TOL = 1e-6
+
+
+def read_export_meta(export_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """``export_meta.json`` of an export (its settings, split report and prompt template), or
+    ``{}`` for a directory written without one."""
+    path = Path(export_dir) / META_NAME
+    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
 
 
 def llava_path(out_dir: str | os.PathLike[str], split: str) -> Path:

@@ -48,7 +48,7 @@ from dspy.utils.exceptions import AdapterParseError
 from stylevla.dataset.instance import FUTURE_DT
 from stylevla.dataset.store import atomic_write_json
 from stylevla.export.answer import parse_answer_strict
-from stylevla.export.llava import META_NAME, VIEWS, llava_path
+from stylevla.export.llava import VIEWS, llava_path, read_export_meta
 from stylevla.export.prompts import (
     _PLACEHOLDER_RE,
     DEFAULT_TEMPLATE,
@@ -176,10 +176,7 @@ def _check_view(view: str) -> None:
 
 def _export_template(export_dir: Path) -> PromptTemplate:
     """The template ``export_meta.json`` says the export was written with (default if absent)."""
-    meta_path = export_dir / META_NAME
-    if not meta_path.is_file():
-        return DEFAULT_TEMPLATE
-    data = json.loads(meta_path.read_text(encoding="utf-8")).get("template")
+    data = read_export_meta(export_dir).get("template")
     if not data:
         return DEFAULT_TEMPLATE
     names = {f.name for f in dataclasses.fields(PromptTemplate)}
