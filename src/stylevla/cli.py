@@ -468,6 +468,20 @@ def export(
 @click.option("--rate-limit", type=float, default=None, help="Requests per second (openai:).")
 @click.option("--device", default=None, help="torch device for hf: models.")
 @click.option("--dtype", default=None, help="torch dtype for hf: models, e.g. bfloat16.")
+@click.option(
+    "--counterfactual",
+    type=click.Choice(["none", "distinct", "all"]),
+    default="distinct",
+    show_default=True,
+    help="Also ask each state with the other styles' commands (command response): distinct = "
+    "only states where two styles' planner futures differ by >= 0.3 m ADE.",
+)
+@click.option(
+    "--counterfactual-limit",
+    type=click.IntRange(0),
+    default=None,
+    help="At most N states get counterfactual queries (4 extra requests each; for paid endpoints).",
+)
 def eval_cmd(
     export_dir,
     split,
@@ -484,8 +498,13 @@ def eval_cmd(
     rate_limit,
     device,
     dtype,
+    counterfactual,
+    counterfactual_limit,
 ) -> None:
-    """Run MODEL on a split of EXPORT_DIR, then score it: metrics.json, report.md, figures/."""
+    """Run MODEL on a split of EXPORT_DIR, then score it: metrics.json, report.md, figures/.
+
+    Each queried state is asked once per style command (--counterfactual), so the report can
+    say whether the answer follows the command (command response, docs/evaluation.md)."""
     from stylevla.eval.cli_glue import runner_from_options
     from stylevla.eval.evaluate import evaluate_run
     from stylevla.eval.run import run_predictions
@@ -515,9 +534,25 @@ def eval_cmd(
             failed["n"] += 0 if rec.get("ok") else 1
             progress.update(bar, completed=done, total=total, failed=failed["n"])
 
+        def on_plan(plan):
+            progress.console.print(
+                f"{plan['requests']} requests to send: {plan['factual']} samples + "
+                f"{plan['counterfactual']} counterfactual queries on {plan['states']} states "
+                f"({counterfactual}), {plan['skipped']} already answered"
+            )
+
         try:
             summary = run_predictions(
-                export_dir, split, runner, out, limit, concurrency, on_progress
+                export_dir,
+                split,
+                runner,
+                out,
+                limit,
+                concurrency,
+                on_progress,
+                counterfactual=counterfactual,
+                counterfactual_limit=counterfactual_limit,
+                on_plan=on_plan,
             )
         except ValueError as exc:
             err.print(f"[red]error:[/] {exc}")
@@ -531,11 +566,24 @@ def eval_cmd(
         f"(aggregate form {o['score_table']:.3f}) · PSR {100 * o['psr_all']:.1f} % · MR {100 * o['mr_all']:.1f} % · "
         f"ADE {_fmt(o['ade'])} m · FDE {_fmt(o['fde'])} m · KCE {_fmt(o['kce'])} m · generated {100 * o['generation_rate']:.1f} %"
     )
+    response = metrics.get("command_response")
+    if response:
+        m = response["model"]
+        console.print(
+            f"command response {_pct(m['pooled']['rate'])} % over {m['pooled']['cases']} cases "
+            f"(style-blind 0 %, oracle 100 %) · effect size {_fmt(m['pooled']['effect_size'])} · "
+            f"counterfactual Score {_fmt(m['counterfactual']['score'], 3)} vs factual "
+            f"{_fmt(m['factual']['score'], 3)} on {response['states']} states"
+        )
     console.print(f"report: {Path(out) / 'report.md'}")
 
 
-def _fmt(x) -> str:
-    return "–" if x is None or x != x else f"{x:.2f}"
+def _pct(x) -> str:
+    return "–" if x is None or x != x else f"{100 * x:.1f}"
+
+
+def _fmt(x, digits: int = 2) -> str:
+    return "–" if x is None or x != x else f"{x:.{digits}f}"
 
 
 @main.command()

@@ -30,7 +30,7 @@ from stylevla.compact.text import TEXT_DIM
 from stylevla.compact.train import load_model, predict_physical
 from stylevla.eval.runners.base import Runner, decode_data_url, last_user_turn
 from stylevla.eval.samples import EvalSample
-from stylevla.export.answer import format_answer
+from stylevla.export.answer import format_states
 from stylevla.kinematics import KINEMATIC_DT
 from stylevla.train.data import Normalizer
 
@@ -83,7 +83,7 @@ class CompactRunner(Runner):
 
     def answer_arrays(self, prompts: Sequence[str], images: Sequence[np.ndarray]) -> list[str]:
         """Answer texts (the JSON of DESIGN.md) for prompts and ``image_array`` frames."""
-        return [_answer(s) for s in self.predict_arrays(prompts, images)]
+        return [format_states(s) for s in self.predict_arrays(prompts, images)]
 
     def frame(self, image: Any) -> np.ndarray:
         """A PIL frame as this model's input array (its size and crop)."""
@@ -142,8 +142,3 @@ def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., t
             problem = exc
     warnings.warn(f"compact: tracing failed ({problem}); answering eagerly", stacklevel=2)
     return policy
-
-
-def _answer(states: np.ndarray) -> str:
-    t = (np.arange(len(states)) + 1.0) * KINEMATIC_DT
-    return format_answer(np.column_stack([t, states]))

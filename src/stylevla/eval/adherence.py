@@ -9,11 +9,14 @@ requested style":
    adherent when ``S > threshold`` (80, as the dataset's filter).
 2. **Nearest style** — the style whose Gaussian is nearest in Mahalanobis distance; accuracy and
    a confusion matrix (rows requested, columns assigned).
-3. **Contrast on identical scenes** — every export sample carries all styles' planner choices
+3. **Factual contrast on identical scenes** — every export sample carries all styles' planner choices
    from its own state (``meta.style_futures``); for the requested style k and each other style j
    whose ground truth differs from k's on a feature f (RMS jerk, mean speed, minimum distance to
    the agents propagated at constant velocity), the prediction *agrees* when
-   ``sign(f(pred) − f(gt_j)) == sign(f(gt_k) − f(gt_j))``: it sits on k's side of j.
+   ``sign(f(pred) − f(gt_j)) == sign(f(gt_k) − f(gt_j))``: it sits on k's side of j. Each state
+   is asked only for k, the style that produced it, so continuing the history already lands on
+   k's side (a constant-velocity extrapolation scores 88–100 % on our exports): this is not a
+   test of the command. That is ``command_response`` on counterfactual queries.
 
 Featurisation: a model answer has only the 2 Hz states, so predictions are featurised at 2 Hz
 (``dt = 0.5`` s, jerk from the 2 Hz accelerations), and so were the training-split ground
@@ -32,6 +35,8 @@ import numpy as np
 from stylevla.dataset.conformance import StyleFilter, conformance_score, mahalanobis_sq
 from stylevla.dataset.features import trajectory_features
 from stylevla.dataset.instance import CONFORMANCE_THRESHOLD
+from stylevla.eval.command_response import FEATURES as RESPONSE_FEATURES
+from stylevla.eval.command_response import trajectory_response_features
 from stylevla.kinematics import KINEMATIC_DT
 from stylevla.styles import STYLES
 
@@ -187,29 +192,20 @@ def style_adherence(
 
 
 # --------------------------------------------------------------------------- contrast
-def _agent_positions(agents: Sequence[Mapping[str, Any]], steps: int, dt: float) -> np.ndarray:
-    """(M, T, 2) positions of agents propagated at constant velocity for t = dt … T·dt."""
-    if not agents:
-        return np.zeros((0, steps, 2))
-    t = np.arange(1, steps + 1) * dt
-    x = np.array([float(a["x"]) for a in agents])[:, None]
-    y = np.array([float(a["y"]) for a in agents])[:, None]
-    v = np.array([float(a.get("v") or 0.0) for a in agents])[:, None]
-    h = np.array([float(a.get("heading") or 0.0) for a in agents])[:, None]
-    return np.stack([x + v * np.cos(h) * t, y + v * np.sin(h) * t], axis=-1)
-
-
 def min_obstacle_distance(
     states: np.ndarray, agents: Sequence[Mapping[str, Any]], dt: float = KINEMATIC_DT
 ) -> np.ndarray:
     """Smallest centre-to-centre distance (...) between trajectories (..., T, 5) and the agents
     moved at constant velocity over the same steps (ego frame); ``inf`` without agents."""
-    states = np.asarray(states, dtype=np.float64)
-    pos = _agent_positions(agents, states.shape[-2], dt)
-    if len(pos) == 0:
-        return np.full(states.shape[:-2], np.inf)
-    d = states[..., None, :, :2] - pos  # (..., M, T, 2)
-    return np.sqrt((d * d).sum(axis=-1)).min(axis=(-2, -1))
+    return trajectory_response_features(states, agents, dt)[..., _RESPONSE_INDEX["min_distance"]]
+
+
+#: Column of each contrast feature in ``command_response.FEATURES`` (one featuriser for both).
+_RESPONSE_INDEX = {
+    "rms_jerk": RESPONSE_FEATURES.index("rms_jerk"),
+    "mean_velocity": RESPONSE_FEATURES.index("mean_speed"),
+    "min_distance": RESPONSE_FEATURES.index("min_clearance"),
+}
 
 
 def contrast_features(
@@ -217,17 +213,8 @@ def contrast_features(
 ) -> np.ndarray:
     """(..., 3) ``CONTRAST_FEATURES`` of trajectories (..., T, 5): RMS jerk from the 2 Hz
     accelerations, mean speed, and minimum distance to the agents (constant velocity)."""
-    states = np.asarray(states, dtype=np.float64)
-    a = states[..., 3]
-    if a.shape[-1] >= 2:
-        j = np.diff(a, axis=-1) / dt
-        rms_jerk = np.sqrt(np.mean(j * j, axis=-1))
-    else:
-        rms_jerk = np.zeros(a.shape[:-1])
-    return np.stack(
-        [rms_jerk, states[..., 2].mean(axis=-1), min_obstacle_distance(states, agents, dt)],
-        axis=-1,
-    )
+    feats = trajectory_response_features(states, agents, dt)
+    return feats[..., [_RESPONSE_INDEX[f] for f in CONTRAST_FEATURES]]
 
 
 def style_contrast(

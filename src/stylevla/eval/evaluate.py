@@ -6,7 +6,11 @@ the export's order), so every number is computed once, vectorised, by the existi
 ``per_sample_metrics`` → ``aggregate`` (means over generated samples and the all-samples PSR/MR)
 → both score forms (per-sample mean over all samples, and the formula on aggregates); then
 per-style tables, style adherence (``adherence``) when ``EXPORT_DIR/style_filters.json``
-exists, and timing. A sample of the split without a prediction line counts as a failed
+exists, and timing; and, when the run asked counterfactual queries (``eval.counterfactual``), the
+command-response block (``command_response``): the queried states' answers to every style's
+command as (S, K, T, 5) arrays, their command response, effect sizes, future identification,
+the factual and counterfactual Scores, and the same numbers of the two references (oracle and
+rollout-style reader) computed from the planner's futures. A sample of the split without a prediction line counts as a failed
 generation (failure ``missing``) in every all-samples number; a line whose states do not have
 the ground truth's shape counts as failed too (``shape_mismatch``). ``metrics.json`` is written
 atomically with NaN as ``null``; ``report.md`` and ``figures/`` come from ``report``/``plots``.
@@ -25,8 +29,17 @@ import numpy as np
 
 from stylevla.dataset.conformance import load_filters
 from stylevla.dataset.store import atomic_write_json
+from stylevla.eval.command_response import reference_answers, response_metrics
+from stylevla.eval.counterfactual import (
+    DISTINCT_ADE_M,
+    queried_states,
+    query_id,
+    state_style,
+    style_futures,
+)
 from stylevla.eval.metrics import METRIC_KEYS, aggregate, per_sample_metrics
 from stylevla.eval.parse import parse_answer
+from stylevla.eval.samples import load_samples
 from stylevla.eval.score import mean_score, sample_scores, table_score
 from stylevla.styles import STYLES
 
@@ -36,7 +49,7 @@ METRICS_NAME = "metrics.json"
 REPORT_NAME = "report.md"
 FIGURES_DIR = "figures"
 STYLE_FILTERS_NAME = "style_filters.json"
-METRICS_VERSION = 1
+METRICS_VERSION = 2
 
 
 # --------------------------------------------------------------------------- loading
@@ -115,28 +128,20 @@ def load_run(
     failure: list[str | None] = []
     for i, iid in enumerate(ids):
         line = preds.get(iid)
-        if line is None:
-            failure.append("missing")
-            continue
-        present[i] = True
-        sec = line.get("seconds")
-        if isinstance(sec, int | float) and math.isfinite(sec):
-            seconds[i] = float(sec)
-        states = line.get("states")
-        if not line.get("ok") or states is None:
-            failure.append(str(line.get("failure") or "failed"))
-            continue
-        arr = np.asarray(states, dtype=np.float64)
-        if arr.shape != (steps, 5):
-            failure.append("shape_mismatch")
-            continue
-        pred[i] = arr
-        valid[i] = True
-        failure.append(None)
+        if line is not None:
+            present[i] = True
+            sec = line.get("seconds")
+            if isinstance(sec, int | float) and math.isfinite(sec):
+                seconds[i] = float(sec)
+        states, why = _line_states(line, steps)
+        failure.append(why)
+        if states is not None:
+            pred[i], valid[i] = states, True
     current = np.array(
         [r.get("meta", {}).get("current_state") or [0.0, 0.0, 0.0, 0.0, 0.0] for r in records],
         dtype=np.float64,
     ).reshape(n, 5)
+    cf = _load_counterfactual(meta, export_dir, split, preds, steps)
     return {
         "run_dir": run_dir,
         "meta": meta,
@@ -155,7 +160,83 @@ def load_run(
         "present": present,
         "failure": failure,
         "n_bad_lines": bad,
-        "unknown_ids": sorted(set(preds) - set(ids)),
+        "unknown_ids": sorted(set(preds) - set(ids) - set(cf["query_ids"])),
+        "counterfactual": cf,
+    }
+
+
+def _line_states(line: dict[str, Any] | None, steps: int) -> tuple[np.ndarray | None, str | None]:
+    """(states, None) of a parsed prediction line of ``steps`` states, else (None, failure)."""
+    if line is None:
+        return None, "missing"
+    states = line.get("states")
+    if not line.get("ok") or states is None:
+        return None, str(line.get("failure") or "failed")
+    arr = np.asarray(states, dtype=np.float64)
+    if arr.shape != (steps, 5):
+        return None, "shape_mismatch"
+    return arr, None
+
+
+def _load_counterfactual(
+    meta: dict[str, Any],
+    export_dir: Path,
+    split: str,
+    preds: dict[str, dict[str, Any]],
+    steps: int,
+) -> dict[str, Any]:
+    """The queried states as aligned (S, K, ...) arrays: ``gt`` every style's future (NaN where
+    missing), ``pred``/``valid`` the answer to each style's command (the factual line for the
+    state's own style, ``{id}@{style}`` lines for the others), ``asked`` (a future exists, so the
+    query belongs to the run), ``failure`` (S × K labels, None where valid), ``state_style``
+    (index), ``current``, ``agents``, ``ids``, ``query_ids`` and the run's ``settings``. Empty
+    (S = 0) for a run without counterfactual queries."""
+    settings = dict(meta.get("counterfactual") or {"mode": "none"})
+    k = len(STYLES)
+    samples = []
+    if settings.get("mode", "none") != "none":
+        samples = queried_states(
+            load_samples(export_dir, split, meta.get("limit")),
+            settings["mode"],
+            settings.get("limit"),
+            float(settings.get("distinct_ade_m") or DISTINCT_ADE_M),
+        )
+    n = len(samples)
+    gt = np.full((n, k, steps, 5), np.nan)
+    pred = np.full_like(gt, np.nan)
+    valid = np.zeros((n, k), dtype=bool)
+    asked = np.zeros((n, k), dtype=bool)
+    own = np.zeros(n, dtype=np.int64)
+    failure: list[list[str | None]] = []
+    query_ids: list[str] = []
+    for i, sample in enumerate(samples):
+        own[i] = STYLES.index(state_style(sample.meta))
+        row: list[str | None] = [None] * k
+        for style, fut in style_futures(sample.meta, steps).items():
+            j = STYLES.index(style)
+            gt[i, j], asked[i, j] = fut, True
+            qid = sample.id if j == own[i] else query_id(sample.id, style)
+            if j != own[i]:
+                query_ids.append(qid)
+            states, row[j] = _line_states(preds.get(qid), steps)
+            if states is not None:
+                pred[i, j], valid[i, j] = states, True
+        failure.append(row)
+    current = np.array(
+        [s.meta.get("current_state") or [0.0] * 5 for s in samples], dtype=np.float64
+    ).reshape(n, 5)
+    return {
+        "settings": settings,
+        "ids": [s.id for s in samples],
+        "query_ids": query_ids,
+        "gt": gt,
+        "pred": pred,
+        "valid": valid,
+        "asked": asked,
+        "failure": failure,
+        "state_style": own,
+        "current": current,
+        "agents": [list(s.meta.get("agents") or []) for s in samples],
     }
 
 
@@ -251,7 +332,68 @@ def compute_metrics(run: dict[str, Any]) -> dict[str, Any]:
     adherence = compute_adherence(run)
     if adherence is not None:
         out["adherence"] = adherence
+    response = compute_command_response(run)
+    if response is not None:
+        out["command_response"] = response
     return out
+
+
+def _response_block(
+    cf: dict[str, Any], pred: np.ndarray, valid: np.ndarray, asked: np.ndarray
+) -> dict[str, Any]:
+    """Command response, effect sizes, identification and the factual / counterfactual Scores
+    of answers (S, K, T, 5) to every style's command on the queried states."""
+    out = response_metrics(pred, cf["gt"], valid, asked, cf["agents"])
+    n, k = asked.shape
+    own = np.zeros((n, k), dtype=bool)
+    own[np.arange(n), cf["state_style"]] = True
+    ok = valid & asked
+    per_sample = per_sample_metrics(
+        np.where(ok[..., None, None], pred, 0.0),
+        np.where(asked[..., None, None], cf["gt"], 0.0),
+        ok,
+        cf["current"][:, None, :],
+    )
+    for name, mask in (("factual", own & asked), ("counterfactual", ~own & asked)):
+        block = _block(
+            {m: v[mask] for m, v in per_sample.items()}, ok[mask], np.full(mask.sum(), np.nan)
+        )
+        out[name] = {
+            key: block[key]
+            for key in ("score", "score_table", "psr_all", "mr_all", "ade", "fde", "kce")
+        } | {"queries": int(mask.sum()), "answered": int(ok[mask].sum())}
+    return out
+
+
+def compute_command_response(run: dict[str, Any]) -> dict[str, Any] | None:
+    """The command-response block of ``metrics.json`` (``eval.command_response``), or None when
+    the run asked no counterfactual queries: the model's numbers, the references' (``oracle``,
+    ``rollout_style``) and per-state failure counts."""
+    cf = run["counterfactual"]
+    if not cf["ids"]:
+        return None
+    model = _response_block(cf, cf["pred"], cf["valid"], cf["asked"])
+    references = {
+        name: _response_block(cf, pred, valid, cf["asked"])
+        for name, (pred, valid) in reference_answers(
+            cf["gt"], cf["asked"], cf["state_style"]
+        ).items()
+    }
+    failures = Counter(
+        f for row, asked in zip(cf["failure"], cf["asked"], strict=True)
+        for f, a in zip(row, asked, strict=True) if a and f is not None
+    )  # fmt: skip
+    return {
+        "settings": cf["settings"],
+        "states": len(cf["ids"]),
+        "queries": int(cf["asked"].sum()),
+        "failures": dict(sorted(failures.items())),
+        "model": model,
+        "references": references,
+        "note": "queries = every style's command on each queried state (the factual one "
+        "included); rates over all cases, a failed answer disagreeing; references computed "
+        "from the planner's futures with the same functions (docs/evaluation.md)",
+    }
 
 
 def compute_adherence(run: dict[str, Any]) -> dict[str, Any] | None:
@@ -312,7 +454,7 @@ def evaluate_run(
     run_dir = Path(run_dir)
     fig_paths: list[Path] = []
     if figures:
-        fig_paths = figures_for_runs([run], run["export_dir"], run_dir / FIGURES_DIR)
+        fig_paths = figures_for_runs([run], run["export_dir"], run_dir / FIGURES_DIR, [metrics])
     metrics["figures"] = [str(p.relative_to(run_dir)) for p in fig_paths]
     atomic_write_json(run_dir / METRICS_NAME, metrics)
     write_run_report(run_dir, metrics)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from stylevla.dataset.store import atomic_write_json, atomic_write_text
+from stylevla.eval.command_response import FEATURES as RESPONSE_FEATURES
 
 #: (key, header, format) of the table columns, in order.
 COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -32,11 +33,44 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("generation_rate", "Gen. (%)", "{:.1f}"),
     ("mae_v", "MAE_v (m/s)", "{:.3f}"),
     ("mae_heading", "MAE_θ (rad)", "{:.4f}"),
+    ("command_response", "Cmd. resp. (%)", "{:.1f}"),
+    ("effect_size", "Effect", "{:.2f}"),
+    ("identification", "Future id. (%)", "{:.1f}"),
+    ("score_counterfactual", "CF Score", "{:.3f}"),
     ("adherence", "Adherent (%)", "{:.1f}"),
-    ("nearest_accuracy", "Style acc. (%)", "{:.1f}"),
-    ("contrast", "Contrast (%)", "{:.1f}"),
 )
-_PERCENT = {"psr", "mr", "generation_rate", "adherence", "nearest_accuracy", "contrast"}
+_PERCENT = {
+    "psr",
+    "mr",
+    "generation_rate",
+    "adherence",
+    "nearest_accuracy",
+    "contrast",
+    "command_response",
+    "identification",
+}
+#: (key, header) of the command-response table, in order (``response_row``).
+RESPONSE_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("command_response", "Cmd. resp. (%)", "{:.1f}"),
+    ("mean_speed", "speed (%)", "{:.1f}"),
+    ("rms_acceleration", "RMS acc. (%)", "{:.1f}"),
+    ("rms_jerk", "RMS jerk (%)", "{:.1f}"),
+    ("min_clearance", "clearance (%)", "{:.1f}"),
+    ("lateral_offset", "lat. offset (%)", "{:.1f}"),
+    ("effect_size", "Effect", "{:.2f}"),
+    ("identification", "Future id. (%)", "{:.1f}"),
+    ("score_factual", "Factual Score", "{:.3f}"),
+    ("score_counterfactual", "CF Score", "{:.3f}"),
+)
+_RESPONSE_PERCENT = {
+    "command_response",
+    "mean_speed",
+    "rms_acceleration",
+    "rms_jerk",
+    "min_clearance",
+    "lateral_offset",
+    "identification",
+}
 
 FORM_NOTES = (
     "- **Score**: per-sample S_final averaged over all samples of the split (a failed or missing "
@@ -48,12 +82,21 @@ FORM_NOTES = (
     "has no distance).\n"
     "- **Time**: mean inference seconds per sample with a prediction line (failures included); "
     "**Gen.**: generated / all samples.\n"
+    "- **Cmd. resp.**: command response, the style number: each queried state asked with every "
+    "style's command (same frame, history, agents, goal); over style pairs and features (mean "
+    "speed, RMS acceleration, RMS jerk, min. clearance, lateral offset at the horizon) where the "
+    "planner's two futures differ, the share where the two answers differ in the same direction "
+    "(a tie or a failed answer disagrees): a model that ignores the command scores 0 %, the "
+    "planner's futures (oracle) 100 %. **Effect**: slope of the answers' differences on the "
+    "planner's (1 = moves as much, 0 = ignores the command). **Future id.**: share of queries "
+    "answered nearest to the requested style's future among the distinct ones. **CF Score**: the "
+    "unified score of the answers to the other styles' commands against those styles' futures "
+    "(docs/evaluation.md).\n"
     "- **Adherent**: share of all samples whose prediction has conformance S > threshold under the "
     "requested style's Gaussian (features at 2 Hz, like the training ground truth the Gaussians "
-    "were fitted on); **Style acc.**: share of all samples whose prediction is nearest "
-    "(Mahalanobis) to the requested style; **Contrast**: share of ground-truth style contrasts "
-    "(RMS jerk, mean speed, min. obstacle distance vs. every other style from the same state) the "
-    "prediction follows, failures disagreeing. The ground-truth row is the ceiling.\n"
+    "were fitted on). Like the factual contrast below it asks each state only for the style "
+    "that produced it, so a model can score it by continuing the history: read it beside "
+    "command response.\n"
 )
 
 PAPER_NOTE = (
@@ -90,7 +133,14 @@ def table_row(metrics: Mapping[str, Any], block: Mapping[str, Any] | None = None
         contrast_block = (contrast.get("per_style") or {}).get(style) or {}
     else:
         contrast_block = contrast.get("overall") or {}
+    response = {}
+    if style is None:
+        response = response_row((metrics.get("command_response") or {}).get("model"))
     return {
+        "command_response": response.get("command_response"),
+        "effect_size": response.get("effect_size"),
+        "identification": response.get("identification"),
+        "score_counterfactual": response.get("score_counterfactual"),
         "score": b.get("score"),
         "score_table": b.get("score_table"),
         "psr": b.get("psr_all"),
@@ -108,11 +158,93 @@ def table_row(metrics: Mapping[str, Any], block: Mapping[str, Any] | None = None
     }
 
 
-def _fmt(key: str, fmt: str, value: Any) -> str:
+def response_row(block: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``RESPONSE_COLUMNS`` values (rates as fractions) of one ``command_response`` block (the
+    model's or a reference's); all None without one."""
+    if not block:
+        return {k: None for k, _, _ in RESPONSE_COLUMNS}
+    feats = block.get("features") or {}
+    return {
+        "command_response": _get(block, "pooled", "rate"),
+        **{f: _get(feats, f, "rate") for f in RESPONSE_FEATURES},
+        "effect_size": _get(block, "pooled", "effect_size"),
+        "identification": _get(block, "identification", "rate"),
+        "score_factual": _get(block, "factual", "score"),
+        "score_counterfactual": _get(block, "counterfactual", "score"),
+    }
+
+
+def _fmt(key: str, fmt: str, value: Any, percent: set[str] = _PERCENT) -> str:
     if value is None:
         return "–"
-    v = float(value) * (100.0 if key in _PERCENT else 1.0)
+    v = float(value) * (100.0 if key in percent else 1.0)
     return fmt.format(v)
+
+
+def response_table(rows: Sequence[tuple[str, Mapping[str, Any]]], first: str = "model") -> str:
+    """The command-response table (``RESPONSE_COLUMNS``) of named ``response_row``s."""
+    head = "| " + " | ".join([first, *(h for _, h, _ in RESPONSE_COLUMNS)]) + " |"
+    lines = [head, "|---|" + "---:|" * len(RESPONSE_COLUMNS)]
+    for name, row in rows:
+        cells = [_fmt(k, f, row.get(k), _RESPONSE_PERCENT) for k, _, f in RESPONSE_COLUMNS]
+        lines.append("| " + " | ".join([name, *cells]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def reference_rows(response: Mapping[str, Any] | None) -> list[tuple[str, dict[str, Any]]]:
+    """The reference rows (oracle: the ceiling; rollout-style reader: a model that reads the
+    style off the history) of a run's ``command_response``."""
+    refs = (response or {}).get("references") or {}
+    names = {"oracle": "oracle (ceiling)", "rollout_style": "rollout-style reader (reference 0)"}
+    return [(label, response_row(refs.get(key))) for key, label in names.items() if key in refs]
+
+
+_NO_RESPONSE = (
+    "Not measured: the run asked no counterfactual queries (`--counterfactual none`, or no "
+    "state where two styles' planner futures differ by the tolerance).\n"
+)
+
+
+def _response_md(metrics: Mapping[str, Any]) -> str:
+    response = metrics.get("command_response")
+    if not response:
+        return _NO_RESPONSE
+    model = response.get("model") or {}
+    settings = response.get("settings") or {}
+    out = [
+        f"{response.get('states')} states ({settings.get('mode')}; limit "
+        f"{settings.get('limit')}), {response.get('queries')} queries (every style's command on "
+        f"each state, the factual one included); failures: "
+        + (", ".join(f"`{k}` {v}" for k, v in (response.get("failures") or {}).items()) or "none")
+        + ".\n",
+        response_table(
+            [(str(metrics.get("model")), response_row(model)), *reference_rows(response)]
+        ),
+        "Per style pair (pooled over the features; cases where the planner's two futures "
+        "differ):\n",
+        "| pair | cases | agree | rate (%) | rate over answered (%) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for pair, c in (model.get("pairs") or {}).items():
+        rate, answered = (
+            _fmt("r", "{:.1f}", c.get("rate"), {"r"}),
+            _fmt("r", "{:.1f}", c.get("rate_answered"), {"r"}),
+        )
+        out.append(f"| {pair} | {c.get('cases')} | {c.get('agree')} | {rate} | {answered} |")
+    out += [
+        "",
+        "Per feature (tolerance: a pair counts where the planner's futures differ by more):\n",
+        "| feature | tolerance | cases | agree | rate (%) | effect size |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    tol = model.get("tolerance") or {}
+    for name, c in (model.get("features") or {}).items():
+        out.append(
+            f"| {name} | {tol.get(name)} | {c.get('cases')} | {c.get('agree')} | "
+            f"{_fmt('r', '{:.1f}', c.get('rate'), {'r'})} | "
+            f"{_fmt('e', '{:.2f}', c.get('effect_size'))} |"
+        )
+    return "\n".join(out) + "\n"
 
 
 def _md_table(rows: Sequence[tuple[str, Mapping[str, Any]]], first: str) -> str:
@@ -162,9 +294,11 @@ def _adherence_md(adh: Mapping[str, Any] | None) -> str:
         "",
         "Nearest-style confusion of the model's predictions:\n",
         _confusion_md(adh),
-        "Style contrast on identical states (cases where the ground truth of the requested "
-        "style differs from another style's beyond the tolerance; the ground truth agrees in "
-        "all of them):\n",
+        "Factual style contrast (each state asked only for the style that produced it, so "
+        "continuing the history already lands on the requested style's side: a style-blind "
+        "constant-velocity extrapolation can score high here; the style number is command "
+        "response above). Cases where the ground truth of the requested style differs from "
+        "another style's beyond the tolerance; the ground truth agrees in all of them:\n",
         "| feature | cases | generated | agree | agreement (%) | agreement, all (%) |",
         "|---|---:|---:|---:|---:|---:|",
     ]
@@ -203,6 +337,8 @@ def run_report_markdown(metrics: Mapping[str, Any]) -> str:
         "\n## Timing\n",
         f"mean {t.get('mean_s')} s, median {t.get('median_s')} s, total {t.get('total_s')} s "
         f"over {t.get('n_timed')} timed samples; generation rate {t.get('generation_rate')}.\n",
+        "## Command response (does the answer follow the style command?)\n",
+        _response_md(metrics),
         "## Style adherence\n",
         _adherence_md(metrics.get("adherence")),
     ]
@@ -266,16 +402,17 @@ def compare_runs(
     atomic_write_text(out_dir / "comparison.csv", buf.getvalue())
 
     fig_paths: list[Path] = []
-    runs = []
-    for d, n in zip(dirs, names, strict=True):
+    runs, run_metrics = [], []
+    for d, n, m in zip(dirs, names, all_metrics, strict=True):
         try:
             run = load_run(d)
         except (OSError, ValueError):
             continue
         run["model"] = n
         runs.append(run)
+        run_metrics.append(m)
     if runs:
-        fig_paths = figures_for_runs(runs, runs[0]["export_dir"], out_dir / "figures")
+        fig_paths = figures_for_runs(runs, runs[0]["export_dir"], out_dir / "figures", run_metrics)
     splits = sorted({str(m.get("split")) for m in all_metrics})
     text = [
         "# Comparison of runs\n",
@@ -286,7 +423,36 @@ def compare_runs(
         FORM_NOTES,
         f"> {PAPER_NOTE}\n",
     ]
+    text.append(_compare_response_md(names, all_metrics))
     if fig_paths:
         text.append("## Figures\n")
         text.extend(f"![{p.stem}]({p.relative_to(out_dir)})\n" for p in fig_paths)
     return atomic_write_text(out_dir / "report.md", "\n".join(text))
+
+
+def _compare_response_md(names: Sequence[str], all_metrics: Sequence[Mapping[str, Any]]) -> str:
+    """The command-response table of compared runs, with the references of the first run that
+    has them (they depend only on the export's futures and the queried states)."""
+    rows = []
+    first = None
+    states = set()
+    for name, m in zip(names, all_metrics, strict=True):
+        response = m.get("command_response")
+        if response:
+            first = first or response
+            states.add(response.get("states"))
+        rows.append((name, response_row((response or {}).get("model"))))
+    out = ["## Command response (does the answer follow the style command?)\n"]
+    if first is None:
+        return "\n".join([*out, _NO_RESPONSE])
+    if len(states) > 1:
+        out.append(
+            f"**The runs queried different numbers of states ({sorted(states)}): "
+            "rows are not comparable.**\n"
+        )
+    out.append(response_table([*rows, *reference_rows(first)]))
+    out.append(
+        "A run marked – asked no counterfactual queries. The references are computed from the "
+        "planner's futures on the first run's queried states.\n"
+    )
+    return "\n".join(out)

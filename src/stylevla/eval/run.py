@@ -10,6 +10,13 @@ runner's ``predict`` call, the same for every runner (retries and rate-limit wai
 ``meta.json`` records the model, its settings (never a secret: known secret values are also
 redacted from every error text), the export, split, horizon and package versions.
 ``rescore_predictions`` re-parses the raw texts without asking the model.
+
+Counterfactual queries (``eval.counterfactual``): with ``counterfactual`` other than ``none``,
+each queried state is also asked with the other styles' commands; those lines (id
+``{sample_id}@{style}``) go into the same file under the same resume rule, right behind their
+factual sample so that ``concurrency`` threads ask one state's five questions together.
+``meta.json`` records the mode, limit and seed, from which the evaluation recomputes the expected
+queries. ``on_plan`` hears how many requests a run will make before the first one is sent.
 """
 
 from __future__ import annotations
@@ -27,9 +34,18 @@ from pathlib import Path
 from typing import Any
 
 from stylevla.dataset.store import atomic_write_json
+from stylevla.eval.counterfactual import (
+    DEFAULT_MODE,
+    DISTINCT_ADE_M,
+    check_mode,
+    counterfactual_queries,
+    interleave,
+    split_query_id,
+)
 from stylevla.eval.parse import parse_answer
 from stylevla.eval.runners.base import Runner
 from stylevla.eval.samples import EvalSample, load_samples
+from stylevla.export.llava import read_export_meta
 
 PREDICTIONS_NAME = "predictions.jsonl"
 META_NAME = "meta.json"
@@ -38,6 +54,7 @@ ERROR = "error"
 _PACKAGES = ("stylevla", "numpy", "openai", "torch", "transformers", "peft", "fastapi")
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
+PlanFn = Callable[[dict[str, int]], None]
 
 
 def _now() -> str:
@@ -130,6 +147,7 @@ def _predict_one(runner: Runner, sample: EvalSample) -> dict[str, Any]:
         "id": sample.id,
         "style": sample.meta.get("style"),
         "scenario_id": sample.meta.get("scenario_id"),
+        "counterfactual": bool(sample.meta.get("counterfactual")),
         "model": runner.name,
         "raw": _redact(raw, secrets),
     }
@@ -157,16 +175,28 @@ def run_predictions(
     limit: int | None = None,
     concurrency: int = 1,
     on_progress: ProgressFn | None = None,
+    *,
+    counterfactual: str = DEFAULT_MODE,
+    counterfactual_limit: int | None = None,
+    on_plan: PlanFn | None = None,
 ) -> dict[str, Any]:
-    """Predict every sample of ``split`` (the first ``limit``) not yet answered in ``out_dir``.
+    """Predict every sample of ``split`` (the first ``limit``) not yet answered in ``out_dir``,
+    and the counterfactual queries of ``counterfactual`` mode (at most ``counterfactual_limit``
+    states; ``eval.counterfactual``).
 
-    ``concurrency`` threads call ``runner.predict``; ``on_progress(done, total, record)`` is
-    called after each new line. Returns a summary (counts of asked/skipped/ok/failed/errors and
-    the paths). A RUN_DIR belongs to one model: a different model name is a ``ValueError``."""
+    ``concurrency`` threads call ``runner.predict``; ``on_plan(counts)`` is called once before the
+    first request (``factual``, ``counterfactual``, ``states``, ``skipped``, ``requests``);
+    ``on_progress(done, total, record)`` after each new line. Returns a summary (counts of
+    asked/skipped/ok/failed/errors, factual/counterfactual and the paths). A RUN_DIR belongs to
+    one model: a different model name is a ``ValueError``."""
     if concurrency < 1:
         raise ValueError(f"concurrency must be at least 1, got {concurrency}")
+    check_mode(counterfactual)
     export_dir, out_dir = Path(export_dir), Path(out_dir)
-    samples = load_samples(export_dir, split, limit)
+    factual = load_samples(export_dir, split, limit)
+    seed = int((read_export_meta(export_dir).get("settings") or {}).get("seed") or 0)
+    queries = counterfactual_queries(factual, counterfactual, counterfactual_limit, seed)
+    samples = interleave(factual, queries)
     out_dir.mkdir(parents=True, exist_ok=True)
     meta_path = out_dir / META_NAME
     old_meta: dict[str, Any] = {}
@@ -180,15 +210,34 @@ def run_predictions(
     pred_path = out_dir / PREDICTIONS_NAME
     done = {i for i, r in _compact(pred_path).items() if r.get("failure") != ERROR}
     todo = [s for s in samples if s.id not in done]
+    n_states = len({q.meta["factual_id"] for q in queries})
+    if on_plan is not None:
+        on_plan(
+            {
+                "factual": len(factual),
+                "counterfactual": len(queries),
+                "states": n_states,
+                "skipped": len(samples) - len(todo),
+                "requests": len(todo),
+            }
+        )
     started = _now()
     meta: dict[str, Any] = {
         "model": runner.name,
         "settings": runner.settings,
         "export_dir": str(export_dir.resolve()),
         "split": split,
-        "horizon": _horizon(samples),
-        "n": len(samples),
+        "horizon": _horizon(factual),
+        "n": len(factual),
         "limit": limit,
+        "counterfactual": {
+            "mode": counterfactual,
+            "limit": counterfactual_limit,
+            "seed": seed,
+            "distinct_ade_m": DISTINCT_ADE_M,
+            "states": n_states,
+            "queries": len(queries),
+        },
         "concurrency": concurrency,
         "latency": "wall time around Runner.predict (retries and rate-limit waits included)",
         "started": old_meta.get("started", started),
@@ -229,7 +278,8 @@ def run_predictions(
     return {
         "run_dir": str(out_dir),
         "predictions": str(pred_path),
-        "n": len(samples),
+        "n": len(factual),
+        "counterfactual": len(queries),
         "asked": len(todo),
         "skipped": len(samples) - len(todo),
         **counts,
@@ -245,8 +295,9 @@ def rescore_predictions(
     horizons = {s.id: s.horizon for s in load_samples(export_dir, split)}
     records = list(load_predictions(run_dir).values())
     for rec in records:
-        if rec.get("failure") != ERROR and rec["id"] in horizons:
-            rec.update(parse_record(rec.get("raw"), horizons[rec["id"]]))
+        base, _ = split_query_id(rec["id"])  # a counterfactual query has its state's horizon
+        if rec.get("failure") != ERROR and base in horizons:
+            rec.update(parse_record(rec.get("raw"), horizons[base]))
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(
         "".join(json.dumps(r, ensure_ascii=False) + "\n" for r in records), encoding="utf-8"

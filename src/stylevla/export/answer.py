@@ -102,6 +102,14 @@ def format_answer(future_rows: Any) -> str:
     return text
 
 
+def format_states(states: Any) -> str:
+    """The answer for (T, 5) states ``[x, y, v, a, heading]`` at t = 0.5, 1.0, … s (the times
+    of an answer's states are implied by their order)."""
+    states = np.asarray(states, dtype=np.float64)
+    t = (np.arange(len(states)) + 1.0) * FUTURE_DT
+    return format_answer(np.column_stack([t, states]))
+
+
 def answer_states(row: Mapping[str, Any], horizon: float | None = None) -> np.ndarray:
     """(T, 5) ``[x, y, v, a, heading]`` exactly as the answer for ``row`` writes them (rounded):
     the regression target that matches the text the model is trained on."""

@@ -13,8 +13,14 @@ returns T = horizon / 0.5 s states formatted with ``export.answer.format_answer`
 - CTRA: constant turn rate (least-squares slope of the unwrapped history headings) and constant
   acceleration, integrated in small steps; also stops at v = 0.
 
-Ground truth returns the export's answer text (sanity check: score 1.0). Served, it only has the
-prompt, so it needs the export (``stylevla serve --export-dir``) and looks the prompt text up there.
+Ground truth returns the export's answer text (sanity check: score 1.0). Two references for the
+command-response test (``eval.counterfactual``, ``eval.command_response``) answer from the
+sample's ``meta.style_futures``: ``oracle`` gives the *requested* style's planner future (the
+ceiling: command response 100 %, effect size 1; on a counterfactual query it equals ground truth)
+and ``rollout-style`` the future of the style whose rollout produced the state, whatever the
+command says (a perfect history reader: the oracle's factual Score, command response 0). Served,
+these three only have the prompt, so they need the export (``stylevla serve --export-dir``) and
+look the prompt text up among its samples and their counterfactual queries.
 """
 
 from __future__ import annotations
@@ -28,9 +34,11 @@ from typing import Any
 
 import numpy as np
 
+from stylevla.eval.counterfactual import counterfactual_queries, state_style, style_futures
 from stylevla.eval.runners.base import Runner, last_user_turn
 from stylevla.eval.samples import DEFAULT_HORIZON, EvalSample, load_samples
-from stylevla.export.answer import format_answer
+from stylevla.export.answer import format_answer, format_states
+from stylevla.export.llava import read_export_meta
 from stylevla.export.splits import SPLITS
 from stylevla.kinematics import KINEMATIC_DT, extrapolate_positions
 
@@ -183,7 +191,7 @@ PHYSICS: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
     "constant-acceleration": constant_acceleration,
     "ctra": ctra,
 }
-BASELINES: tuple[str, ...] = ("ground-truth", *PHYSICS)
+BASELINES: tuple[str, ...] = ("ground-truth", *PHYSICS, "oracle", "rollout-style")
 
 
 class PhysicsBaseline(Runner):
@@ -208,34 +216,57 @@ class PhysicsBaseline(Runner):
         return self.answer(prompt)
 
 
-class GroundTruthBaseline(Runner):
-    """Returns the ground-truth answer: in-process from the sample, served by looking the
-    prompt text up in the export given at construction (all splits)."""
+#: Baselines that answer from the export's planner futures instead of the prompt.
+EXPORT_ANSWERS: tuple[str, ...] = ("ground-truth", "oracle", "rollout-style")
 
-    def __init__(self, export_dir: str | os.PathLike[str] | None = None) -> None:
-        super().__init__("baseline:ground-truth", {"kind": "ground-truth"})
-        self._by_prompt: dict[str, str] = {}
+
+def _export_answer(kind: str, sample: EvalSample) -> str:
+    """The answer text of ``kind`` (one of ``EXPORT_ANSWERS``) for ``sample``."""
+    if kind == "ground-truth":
+        return sample.answer
+    style = sample.meta.get("style") if kind == "oracle" else state_style(sample.meta)
+    futures = style_futures(sample.meta)
+    if style not in futures:
+        raise ValueError(f"sample {sample.id} has no {style} future in its meta")
+    return format_states(futures[style])
+
+
+class ExportAnswerBaseline(Runner):
+    """Answers from the export (``EXPORT_ANSWERS``): in-process from the sample, served by looking
+    the prompt text up among the export's samples (all splits) and their counterfactual queries
+    (the export's seed, every style), given at construction."""
+
+    def __init__(self, kind: str, export_dir: str | os.PathLike[str] | None = None) -> None:
+        if kind not in EXPORT_ANSWERS:
+            raise ValueError(
+                f"unknown export baseline {kind!r}; one of {', '.join(EXPORT_ANSWERS)}"
+            )
+        super().__init__(f"baseline:{kind}", {"kind": kind})
+        self.kind = kind
+        self._by_prompt: dict[str, EvalSample] = {}
         if export_dir is not None:
             export_dir = Path(export_dir)
+            seed = int((read_export_meta(export_dir).get("settings") or {}).get("seed") or 0)
             for split in SPLITS:
                 try:
                     samples = load_samples(export_dir, split)
                 except FileNotFoundError:
                     continue
-                self._by_prompt.update({s.prompt: s.answer for s in samples})
+                queries = counterfactual_queries(samples, "all", seed=seed)
+                self._by_prompt.update({s.prompt: s for s in [*samples, *queries]})
 
     def predict(self, sample: EvalSample) -> str:
-        return sample.answer
+        return _export_answer(self.kind, sample)
 
     def predict_messages(self, messages: list[dict[str, Any]]) -> str:
         prompt, _ = last_user_turn(messages)
         if not self._by_prompt:
             raise ValueError(
-                "baseline:ground-truth needs the export to answer served requests "
+                f"{self.name} needs the export to answer served requests "
                 "(start the server with --export-dir)"
             )
         try:
-            return self._by_prompt[prompt]
+            return _export_answer(self.kind, self._by_prompt[prompt])
         except KeyError:
             raise ValueError("the prompt is not a sample of the export") from None
 
@@ -246,8 +277,8 @@ def make_baseline(
     """The baseline called ``name`` (one of ``BASELINES``); baselines take no settings."""
     if settings:
         raise TypeError(f"baselines take no settings, got {sorted(settings)}")
-    if name == "ground-truth":
-        return GroundTruthBaseline(export_dir)
+    if name in EXPORT_ANSWERS:
+        return ExportAnswerBaseline(name, export_dir)
     if name in PHYSICS:
         return PhysicsBaseline(name)
     raise ValueError(f"unknown baseline {name!r}; one of {', '.join(BASELINES)}")
