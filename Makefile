@@ -37,7 +37,7 @@ demo: $(STAMP)
 	for v in bev fpv; do ls $(DEMO_DIR)/renders/$$v/*.png | awk 'NR % 300 == 1' | head -4 | \
 	  while read f; do cp "$$f" $(DEMO_DIR)/examples/$$v-$$(basename "$$f"); done; done
 	@echo "example frames: $(DEMO_DIR)/examples/"
-	for m in ground-truth constant-velocity constant-acceleration ctra; do \
+	for m in ground-truth constant-velocity constant-acceleration ctra oracle rollout-style; do \
 	  $(BIN)/stylevla eval $(DEMO_DIR)/export_bev --split test --model baseline:$$m --out $(DEMO_DIR)/runs/$$m || exit 1; done
 	$(BIN)/stylevla train --config configs/train/tiny_bev.yaml export_dir=$(DEMO_DIR)/export_bev out_dir=$(DEMO_DIR)/train_tiny
 	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev --split test --max-tokens 160 --out $(DEMO_DIR)/runs/tiny-vlm \
@@ -50,7 +50,8 @@ demo: $(STAMP)
 	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev_heldout --split test --model compact:$(DEMO_DIR)/train_compact \
 	  --out $(DEMO_DIR)/runs/compact-heldout-commands
 	$(BIN)/stylevla report $(DEMO_DIR)/runs/ground-truth $(DEMO_DIR)/runs/constant-velocity \
-	  $(DEMO_DIR)/runs/constant-acceleration $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/tiny-vlm \
+	  $(DEMO_DIR)/runs/constant-acceleration $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/oracle \
+	  $(DEMO_DIR)/runs/rollout-style $(DEMO_DIR)/runs/tiny-vlm \
 	  $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/compact-heldout-commands --out $(DEMO_DIR)/report
 
 test: $(STAMP)

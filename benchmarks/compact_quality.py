@@ -7,7 +7,11 @@ Given a built and rendered DATA_DIR (e.g. ``stylevla build bundled synthetic:300
    held-out paraphrases on val/test (``--held-out-commands``);
 2. runs ``stylevla ablate`` with REG vs REG+PIKC (same seed, data and order; each run capped at
    ``time_limit_min`` of wall clock, 15 by default) and evaluates both on the test split;
-3. evaluates the REG+PIKC model on the held-out-command test split, and the four baselines;
+3. evaluates the REG+PIKC model on the held-out-command test split, the four baselines and the
+   two command-response references (``baseline:oracle``, ``baseline:rollout-style``); every
+   evaluation asks the counterfactual queries of ``stylevla eval`` (``--counterfactual
+   distinct``), so the summary has command response, effect size and the factual and
+   counterfactual Scores of every run;
 4. writes one side-by-side report and prints a JSON summary with every target checked.
 
     python benchmarks/compact_quality.py DATA_DIR [--view bev|fpv] [--out OUT_DIR] [--time-limit-min 15]
@@ -27,6 +31,8 @@ from stylevla.export.llava import META_NAME, VIEWS, read_export_meta
 
 BIN = Path(sys.executable).parent / "stylevla"
 BASELINES = ("ground-truth", "constant-velocity", "constant-acceleration", "ctra")
+#: References of the command-response test (the ceiling, and a perfect history reader).
+REFERENCES = ("oracle", "rollout-style")
 
 
 def sh(*args: object) -> None:
@@ -42,7 +48,17 @@ def overall(run_dir: Path) -> dict:
     model = adh.get("model") or {}
     gt = adh.get("ground_truth") or {}
     contrast = (adh.get("contrast") or {}).get("overall") or {}
+    cr = (m.get("command_response") or {}).get("model") or {}
     return {
+        "command_response": (cr.get("pooled") or {}).get("rate"),
+        "command_response_cases": (cr.get("pooled") or {}).get("cases"),
+        "command_response_per_feature": {
+            f: v.get("rate") for f, v in (cr.get("features") or {}).items()
+        },
+        "effect_size": (cr.get("pooled") or {}).get("effect_size"),
+        "future_identification": (cr.get("identification") or {}).get("rate"),
+        "score_factual_queried": (cr.get("factual") or {}).get("score"),
+        "score_counterfactual": (cr.get("counterfactual") or {}).get("score"),
         "score": o["score"],
         "score_table": o["score_table"],
         "psr": o["psr_all"],
@@ -99,7 +115,7 @@ def main() -> None:
             held_dir,
         )
     runs["compact (reg+pikc), held-out commands"] = held_dir
-    for b in BASELINES:
+    for b in (*BASELINES, *REFERENCES):
         d = out / "runs" / b
         if not (d / "metrics.json").is_file():
             sh(BIN, "eval", seen, "--split", "test", "--model", f"baseline:{b}", "--out", d)
