@@ -17,7 +17,7 @@ from stylevla.compact.model import (
     kinematic_rollout,
     motion_prior,
 )
-from stylevla.compact.prompt_inputs import STATE_DIM
+from stylevla.compact.prompt_inputs import STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 
 
@@ -73,7 +73,7 @@ def test_the_gate_does_not_change_how_the_regression_is_initialised_or_trained()
     inputs = (
         torch.randint(0, 256, (4, 3, 96, 96), dtype=torch.uint8),
         torch.randn(4, TEXT_DIM),
-        torch.randn(4, STATE_DIM),
+        torch.randn(4, STATE_VECTOR_DIM),
     )
     torch.manual_seed(0)
     plain = CompactVLA(CompactModelConfig(cruise_gate=False))
@@ -102,7 +102,7 @@ def test_the_folded_network_answers_as_the_trained_one_on_channels_last_frames()
             m.running_mean.uniform_(-0.2, 0.2)
             m.running_var.uniform_(0.5, 2.0)
     image = torch.randint(0, 256, (4, 3, 96, 96), dtype=torch.uint8)
-    text, state = torch.randn(4, TEXT_DIM), torch.randn(4, STATE_DIM)
+    text, state = torch.randn(4, TEXT_DIM), torch.randn(4, STATE_VECTOR_DIM)
     fused = model.fused_for_inference()
     assert isinstance(fused.vision[3 * len(model.config.channels)], torch.nn.Identity)
     with torch.inference_mode():
@@ -127,7 +127,7 @@ def test_a_mirrored_training_sample_is_the_scene_seen_from_the_other_side():
     batch = _Tensors(
         images=torch.randint(0, 256, (n, 3, 8, 8), dtype=torch.uint8),
         text=torch.randn(n, TEXT_DIM),
-        states=torch.randn(n, STATE_DIM),
+        states=torch.randn(n, STATE_VECTOR_DIM),
         prior=prior,
         target_norm=norm.normalize(target - prior).float(),
         target=target,
@@ -181,7 +181,7 @@ def test_the_kinematic_decoder_trains_its_controls_through_the_rollout():
     inputs = (
         torch.randint(0, 256, (4, 3, 96, 96), dtype=torch.uint8),
         torch.randn(4, TEXT_DIM),
-        torch.randn(4, STATE_DIM),
+        torch.randn(4, STATE_VECTOR_DIM),
     )
     controls, _ = model.outputs(*inputs)
     assert controls.shape == (4, 6, 2)

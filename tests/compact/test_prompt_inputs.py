@@ -11,12 +11,12 @@ from stylevla.compact.prompt_inputs import (
     AGENT_FEATURES,
     HISTORY_FEATURES,
     MIRROR_SIGNS,
-    STATE_DIM,
-    parse_prompt,
+    STATE_VECTOR_DIM,
     state_vector,
     state_vectors,
 )
 from stylevla.dataset.instance import HISTORY_STEPS, MAX_AGENTS
+from stylevla.export.prompt_parse import parse_prompt
 from stylevla.export.prompts import bev_prompt, fpv_prompt
 
 from ..dataset.conftest import make_row
@@ -51,7 +51,7 @@ def test_bev_prompt_round_trip(row):
 
 def test_state_vector_layout(row):
     vec = state_vector(parse_prompt(bev_prompt(row, "Comfort please.")))
-    assert vec.shape == (STATE_DIM,) and vec.dtype == np.float32
+    assert vec.shape == (STATE_VECTOR_DIM,) and vec.dtype == np.float32
     last = (HISTORY_STEPS - 1) * HISTORY_FEATURES
     assert vec[last + 2] == pytest.approx(row["ego_history"][-1][3], abs=0.005)
     assert vec[last + 5] == 1.0  # valid
@@ -89,7 +89,7 @@ def test_state_vectors_of_a_batch_equal_each_prompts_vector(row):
         parse_prompt(bev_prompt(other, "Safe.")),
     ]
     batch = state_vectors(prompts)
-    assert batch.shape == (3, STATE_DIM) and batch.dtype == np.float32
+    assert batch.shape == (3, STATE_VECTOR_DIM) and batch.dtype == np.float32
     for vec, p in zip(batch, prompts, strict=True):
         np.testing.assert_array_equal(vec, state_vector(p))
     short = parse_prompt(bev_prompt(row, "x"))

@@ -14,18 +14,12 @@ import pytest
 from stylevla.eval.parse import FAILURES, parse_answer
 from stylevla.eval.run import load_predictions, rescore_predictions, run_predictions
 from stylevla.eval.runners import Runner, make_runner
-from stylevla.eval.runners.baselines import (
-    BASELINES,
-    constant_acceleration,
-    ctra,
-    fit_yaw_rate,
-    fit_yaw_rates,
-    parse_history,
-    parse_horizon,
-)
+from stylevla.eval.runners.baselines import BASELINES
 from stylevla.eval.samples import EvalSample, load_samples
 from stylevla.export.answer import parse_answer_strict
 from stylevla.export.llava import export_dataset
+from stylevla.export.prompt_parse import parse_prompt
+from stylevla.kinematics import constant_acceleration, ctra, fit_yaw_rate, fit_yaw_rates
 
 from ..export.conftest import build_export_data
 from ..serving import LocalServer as _Server
@@ -118,32 +112,32 @@ def test_physics_baselines_parse_with_the_right_length(samples, name):
 
 def test_constant_velocity_reproduces_straight_motion(samples):
     s = samples[0]
-    hist = parse_history(s.prompt)
+    hist = parse_prompt(s.prompt).history
     v = hist[-1, 3]
     states = parse_answer(make_runner("baseline:constant-velocity").predict(s), 3.0).states
     t = np.arange(1, 7) * 0.5
     np.testing.assert_allclose(states[:, 0], v * t, atol=0.006)
     np.testing.assert_allclose(states[:, 1:], np.tile([0.0, v, 0.0, 0.0], (6, 1)), atol=1e-9)
-    assert parse_horizon(s.prompt) == 3.0
+    assert parse_prompt(s.prompt).horizon == 3.0
 
 
 def test_constant_acceleration_and_ctra_physics():
     th = np.arange(-5, 1) * 0.1
     omega, v0 = 0.2, 10.0
     hist = np.stack([th, v0 * th, 0 * th, np.full(6, v0), np.full(6, 0.0), omega * th], 1)
-    rows = ctra(hist, 3.0)
-    t = rows[:, 0]
+    rows = ctra(hist[-1, 1:], fit_yaw_rate(hist[:, 0], hist[:, 5]), 6)
+    t = np.arange(1, 7) * 0.5
     r = v0 / omega  # a circle arc of radius v/ω from the origin, heading 0
-    np.testing.assert_allclose(rows[:, 1], r * np.sin(omega * t), atol=1e-3)
-    np.testing.assert_allclose(rows[:, 2], r * (1 - np.cos(omega * t)), atol=1e-3)
-    np.testing.assert_allclose(rows[:, 5], omega * t, atol=1e-9)
+    np.testing.assert_allclose(rows[:, 0], r * np.sin(omega * t), atol=1e-3)
+    np.testing.assert_allclose(rows[:, 1], r * (1 - np.cos(omega * t)), atol=1e-3)
+    np.testing.assert_allclose(rows[:, 4], omega * t, atol=1e-9)
     braking = hist.copy()
     braking[:, 4] = -4.0  # straight, stops after 2.5 s at 12.5 m and stays
     braking[:, 5] = 0.0
-    ca = constant_acceleration(braking, 3.0)
-    np.testing.assert_allclose(ca[:, 1], [4.5, 8.0, 10.5, 12.0, 12.5, 12.5], atol=1e-9)
-    assert ca[-1, 3] == 0.0 and ca[-1, 4] == 0.0
-    np.testing.assert_allclose(ctra(braking, 3.0)[:, 1], ca[:, 1], atol=1e-6)
+    ca = constant_acceleration(braking[-1, 1:], 6)
+    np.testing.assert_allclose(ca[:, 0], [4.5, 8.0, 10.5, 12.0, 12.5, 12.5], atol=1e-9)
+    assert ca[-1, 2] == 0.0 and ca[-1, 3] == 0.0
+    np.testing.assert_allclose(ctra(braking[-1, 1:], 0.0, 6)[:, 0], ca[:, 0], atol=1e-6)
 
 
 def test_yaw_rate_fit_over_a_batch_equals_the_fit_of_each_history():
@@ -158,7 +152,9 @@ def test_yaw_rate_fit_over_a_batch_equals_the_fit_of_each_history():
     batch = fit_yaw_rates(t, h)
     hist = np.zeros((200, 6, 6))
     hist[..., 0], hist[..., 5] = t, h
-    np.testing.assert_allclose(batch, [fit_yaw_rate(x) for x in hist], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        batch, [fit_yaw_rate(x[:, 0], x[:, 5]) for x in hist], rtol=1e-12, atol=1e-15
+    )
     assert batch[0] == 0.0 and batch[1] == 0.0
     full = np.isfinite(h).sum(axis=1) >= 2
     full[:2] = False

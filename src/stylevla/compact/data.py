@@ -1,7 +1,8 @@
 """Inputs and targets of the compact model, built once per export split.
 
 Design: ``encode_inputs`` is the one preprocessing path, shared by training, the runner and
-the server: prompt text → ``PromptInputs`` → state vector + current speed + command embedding;
+the server: prompt text → ``ParsedPrompt`` (``export.prompt_parse`` with the export's
+template) → state vector + current speed + command embedding;
 frame → uint8 (3, S, S). ``load_split`` applies it to every sample of ``llava_{split}.json``
 and keeps the result as arrays in memory (a few thousand samples are a few hundred MB at most),
 cached as ``.npz`` in ``cache_dir`` so resumed runs and ablation variants do not decode the
@@ -19,11 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from stylevla.compact.prompt_inputs import PromptInputs, parse_prompt, state_vectors
-from stylevla.eval.runners.baselines import fit_yaw_rate, fit_yaw_rates
+from stylevla.compact.prompt_inputs import state_vectors
 from stylevla.eval.samples import load_samples
 from stylevla.export.answer import parse_answer_strict
-from stylevla.export.llava import META_NAME
+from stylevla.export.llava import META_NAME, export_template
+from stylevla.export.prompt_parse import ParsedPrompt, parse_prompt
+from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
+from stylevla.kinematics import fit_yaw_rate, fit_yaw_rates
 
 #: Bound of the history's fitted yaw rate used by the motion prior (rad/s): a noisy fit on a
 #: slow vehicle must not make the prior spin.
@@ -73,7 +76,7 @@ class CompactBatch:
         return len(self.commands)
 
 
-def prior_yaw_rates(parsed: Sequence[PromptInputs]) -> np.ndarray:
+def prior_yaw_rates(parsed: Sequence[ParsedPrompt]) -> np.ndarray:
     """(N,) yaw rates of the motion prior: each history's fitted rate, bounded by
     ``MAX_PRIOR_YAW_RATE`` (one array call when the histories have one length)."""
     hists = [np.asarray(p.history, dtype=np.float64) for p in parsed]
@@ -81,19 +84,27 @@ def prior_yaw_rates(parsed: Sequence[PromptInputs]) -> np.ndarray:
         h = np.stack(hists)
         rates = fit_yaw_rates(h[..., 0], h[..., 5])
     else:
-        rates = np.array([fit_yaw_rate(h) for h in hists])
+        rates = np.array([fit_yaw_rate(h[:, 0], h[:, 5]) for h in hists])
     return np.clip(rates, -MAX_PRIOR_YAW_RATE, MAX_PRIOR_YAW_RATE).astype(np.float32)
 
 
-def encode_inputs(prompts: Sequence[str], images: Sequence[np.ndarray]) -> CompactBatch:
-    """``CompactBatch`` of prompt texts and already-converted frames (``image_array``)."""
-    parsed = [parse_prompt(p) for p in prompts]
+def encode_inputs(
+    prompts: Sequence[str],
+    images: Sequence[np.ndarray],
+    template: PromptTemplate = DEFAULT_TEMPLATE,
+) -> CompactBatch:
+    """``CompactBatch`` of prompt texts (written with ``template``) and already-converted frames
+    (``image_array``); a prompt whose answer instruction is not the template's has horizon NaN
+    (the model answers its own horizon)."""
+    parsed = [parse_prompt(p, template) for p in prompts]
     return CompactBatch(
         images=np.stack(images) if len(images) else np.zeros((0, 3, 1, 1), np.uint8),
         commands=[p.command for p in parsed],
         states=state_vectors(parsed),
         speeds=np.array([p.current_speed for p in parsed], dtype=np.float32),
-        horizons=np.array([p.horizon for p in parsed], dtype=np.float32),
+        horizons=np.array(
+            [np.nan if p.horizon is None else p.horizon for p in parsed], dtype=np.float32
+        ),
         yaw_rates=prior_yaw_rates(parsed),
     )
 
@@ -197,7 +208,7 @@ def load_split(
     out = CompactSplit(
         ids=[s.id for s in samples],
         styles=[str(s.meta.get("style", "")) for s in samples],
-        inputs=encode_inputs([s.prompt for s in samples], images),
+        inputs=encode_inputs([s.prompt for s in samples], images, export_template(export_dir)),
         targets=np.stack([parse_answer_strict(s.answer) for s in samples]).astype(np.float32),
         current=np.array(
             [s.meta.get("current_state") or [0, 0, 0, 0, 0] for s in samples], dtype=np.float32

@@ -33,10 +33,10 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import Tensor, nn
 
-from stylevla.compact.prompt_inputs import HISTORY_FEATURES, STATE_DIM
+from stylevla.compact.prompt_inputs import HISTORY_FEATURES, STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 from stylevla.dataset.instance import HISTORY_STEPS
-from stylevla.kinematics import KINEMATIC_DT
+from stylevla.kinematics import KINEMATIC_DT, ctrv_arc, wrap_angle
 
 #: Floor of a state feature's std, and the range standardised features are clipped to: a
 #: feature (nearly) constant in training (a rare agent type, a goal flag) must not turn into a
@@ -69,7 +69,7 @@ class CompactModelConfig:
     state_hidden: int = 256
     hidden: int = 512
     dropout: float = 0.1
-    state_dim: int = STATE_DIM
+    state_dim: int = STATE_VECTOR_DIM
     cruise_gate: bool = True
     image_crop: tuple[float, float, float, float] | None = None
     decoder: str = "states"  #: "states" (residual states) or "kinematic" (a, ω controls)
@@ -143,21 +143,18 @@ def apply_cruise(states: Tensor, gate_logit: Tensor | None, current_speed: Tenso
 def motion_prior(
     current_speed: Tensor, yaw_rate: Tensor, horizon_steps: int, dt: float = KINEMATIC_DT
 ) -> Tensor:
-    """(B, T, 5) rollout at constant speed and turn rate (CTRV) in the ego frame: the arc
-    x = v sin(ωt)/ω, y = v (1 − cos ωt)/ω, heading ωt (a straight line as ω → 0)."""
+    """(B, T, 5) rollout at constant speed and turn rate (CTRV, ``kinematics.ctrv_arc``) in the
+    ego frame: the arc x = v sin(ωt)/ω, y = v (1 − cos ωt)/ω, heading ωt (a straight line as
+    ω → 0)."""
     t = torch.arange(1, horizon_steps + 1, device=current_speed.device, dtype=torch.float32) * dt
     v = current_speed.float().reshape(-1, 1)
     w = yaw_rate.float().reshape(-1, 1).to(v.device)
-    wt = w * t
-    small = w.abs() < 1e-4
-    safe_w = torch.where(small, torch.ones_like(w), w)
-    x = torch.where(small, v * t, v * torch.sin(wt) / safe_w)
-    y = torch.where(small, 0.5 * v * w * t * t, v * (1.0 - torch.cos(wt)) / safe_w)
+    x, y, heading = ctrv_arc(v, w, t)
     prior = torch.zeros(v.shape[0], horizon_steps, 5, device=v.device)
     prior[..., 0] = x
     prior[..., 1] = y
     prior[..., 2] = v.expand(-1, horizon_steps)
-    prior[..., 4] = torch.atan2(torch.sin(wt), torch.cos(wt))
+    prior[..., 4] = heading
     return prior
 
 
@@ -198,7 +195,7 @@ def kinematic_rollout(
     marks = slice(substeps - 1, None, substeps)
     hd = heading[:, marks]
     return torch.stack(
-        [x[:, marks], y[:, marks], v[:, marks], accel, torch.atan2(torch.sin(hd), torch.cos(hd))],
+        [x[:, marks], y[:, marks], v[:, marks], accel, wrap_angle(hd)],
         dim=-1,
     )
 
@@ -298,7 +295,7 @@ class CompactVLA(nn.Module):
 
     def outputs(self, image: Tensor, text: Tensor, state: Tensor) -> tuple[Tensor, Tensor | None]:
         """``image`` (B, 3, S, S) uint8 or float in [0, 1]; ``text`` (B, 384); ``state``
-        (B, STATE_DIM) raw. Returns the normalised residual (B, T, 5) and the cruise gate's
+        (B, STATE_VECTOR_DIM) raw. Returns the normalised residual (B, T, 5) and the cruise gate's
         logit (B,) (None without a gate). The frame goes to the convolutions channels-last
         (on a CPU about 1.4× faster to train and ~2× faster to answer a batch than NCHW)."""
         image = image.contiguous(memory_format=FRAME_MEMORY_FORMAT)

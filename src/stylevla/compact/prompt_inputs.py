@@ -1,30 +1,23 @@
-"""The numbers a BEV/FPV prompt carries, read back from its text as fixed-size vectors.
+"""The numbers a BEV/FPV prompt carries, as the compact model's fixed-size state vector.
 
 Design: the compact model must answer exactly what every other model is asked — a prompt and
 an image, also over HTTP — so its state input is parsed from the prompt, never taken from
-export metadata. Sections are found by the template's own headers and sentences: each
-sentence with ``{placeholders}`` becomes a regular expression with one number group per
-placeholder, so a template written by the prompt optimiser parses too. The history table is
-read by the physics baselines' ``parse_history`` (one parser for it in the project).
-FPV prompts have no agents section: the agent block is then all zeros ("nobody listed").
+export metadata. The prompt is read by the project's one reader, ``export.prompt_parse``
+(driven by the export's template, so a ``--template`` or optimised wording parses too); this
+module only turns a ``ParsedPrompt`` into numbers: history rows, agent slots (type one-hot) and
+the goal, each clipped to a documented range. FPV prompts have no agents section: the agent
+block is then all zeros ("nobody listed").
 """
 
 from __future__ import annotations
 
-import functools
 import math
-import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from stylevla.dataset.instance import HISTORY_STEPS, MAX_AGENTS
-from stylevla.eval.runners.baselines import parse_history, parse_horizon
-from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
-
-_NUM = r"(?:-?\d+(?:\.\d+)?|n/a)"
-_PLACEHOLDER = re.compile(r"\\\{([A-Za-z_][A-Za-z0-9_]*)\\\}")
+from stylevla.export.prompt_parse import ParsedPrompt
 
 #: Agent type groups (CommonRoad ``ObstacleType`` values); anything else is "other".
 AGENT_TYPE_GROUPS: dict[str, tuple[str, ...]] = {
@@ -50,132 +43,11 @@ AGENT_FEATURES = 8 + N_TYPE_GROUPS
 #: Goal: x, y, distance, kind one-hot (shape, lanelet, route end), then (has, value) for
 #: time_min, time_max, v_min, v_max.
 GOAL_FEATURES = 14
-#: Length of ``state_vector``.
-STATE_DIM = HISTORY_STEPS * HISTORY_FEATURES + MAX_AGENTS * AGENT_FEATURES + GOAL_FEATURES
+#: Length of ``state_vector`` (the compact model's numeric input; not the 5 of a state).
+STATE_VECTOR_DIM = HISTORY_STEPS * HISTORY_FEATURES + MAX_AGENTS * AGENT_FEATURES + GOAL_FEATURES
 _GOAL_KINDS = ("shape", "lanelet", "route_end")
 #: Positions beyond this (m) are clipped: far goals only say "keep going that way".
 GOAL_CLIP_M = 150.0
-
-
-@dataclass(frozen=True)
-class PromptInputs:
-    """What one prompt asks: its numbers, the style command and the answer horizon."""
-
-    history: np.ndarray  #: (K, 6) ``[t, x, y, v, a, heading]``, NaN where ``n/a``
-    agents: list[dict[str, float | str]] = field(default_factory=list)
-    goal: dict[str, float | str | None] = field(default_factory=dict)
-    command: str = ""
-    horizon: float = 3.0
-
-    @property
-    def current_speed(self) -> float:
-        """The ego speed now (last history row; 0 when missing)."""
-        v = float(self.history[-1, 3])
-        return v if math.isfinite(v) else 0.0
-
-
-@functools.lru_cache(maxsize=256)
-def _sentence_regex(sentence: str) -> re.Pattern[str]:
-    """``sentence`` with each ``{name}`` as a named number group, the rest literal."""
-    escaped = re.escape(sentence)
-    return re.compile(_PLACEHOLDER.sub(lambda m: f"(?P<{m.group(1)}>{_NUM})", escaped))
-
-
-def _number(text: str | None) -> float | None:
-    if text is None or text == "n/a":
-        return None
-    return float(text)
-
-
-def _header_prefix(header: str) -> str:
-    """The literal start of a section header (up to its first placeholder or parenthesis)."""
-    return re.split(r"[({]", header, maxsplit=1)[0].strip()
-
-
-def _blocks(prompt: str) -> list[str]:
-    return [b.strip("\n") for b in prompt.split("\n\n")]
-
-
-def _find_block(blocks: list[str], header: str) -> str | None:
-    prefix = _header_prefix(header)
-    for block in blocks:
-        if prefix and block.startswith(prefix):
-            return block
-    return None
-
-
-def _parse_agents(block: str | None) -> list[dict[str, float | str]]:
-    if block is None:
-        return []
-    agents = []
-    for line in block.splitlines()[2:]:
-        parts = line.split(",")
-        if len(parts) != 8:
-            continue
-        try:  # float() reads "nan" (and ignores the spaces)
-            x, y, v, h, length, width = map(
-                float, ",".join(parts[2:]).replace("n/a", "nan").split(",")
-            )
-        except ValueError:
-            continue
-        agents.append(
-            {
-                "id": parts[0].strip(),
-                "type": parts[1].strip(),
-                "x": x,
-                "y": y,
-                "v": v,
-                "heading": h,
-                "length": length,
-                "width": width,
-            }
-        )
-    return agents[:MAX_AGENTS]
-
-
-def _parse_goal(block: str | None, template: PromptTemplate) -> dict[str, float | str | None]:
-    goal: dict[str, float | str | None] = {}
-    if block is None:
-        return goal
-    for kind, sentence in (
-        ("lanelet", template.goal_lanelet),
-        ("route_end", template.goal_route_end),
-        ("shape", template.goal_shape),
-    ):
-        m = _sentence_regex(sentence).search(block)
-        if m:
-            goal.update(kind=kind, x=_number(m.group("goal_x")), y=_number(m.group("goal_y")))
-            break
-    for sentence in (
-        template.goal_time_between,
-        template.goal_time_by,
-        template.goal_time_after,
-        template.goal_speed_between,
-        template.goal_speed_min,
-        template.goal_speed_max,
-    ):
-        m = _sentence_regex(sentence).search(block)
-        if m:
-            goal.update({k: _number(v) for k, v in m.groupdict().items()})
-    return goal
-
-
-def _parse_command(block: str | None) -> str:
-    if block is None:
-        return ""
-    return " ".join(block.splitlines()[1:]).strip()
-
-
-def parse_prompt(prompt: str, template: PromptTemplate = DEFAULT_TEMPLATE) -> PromptInputs:
-    """The ``PromptInputs`` of a BEV or FPV human turn (``ValueError`` without a history)."""
-    blocks = _blocks(prompt)
-    return PromptInputs(
-        history=parse_history(prompt),
-        agents=_parse_agents(_find_block(blocks, template.agents_header)),
-        goal=_parse_goal(_find_block(blocks, template.goal_header), template),
-        command=_parse_command(_find_block(blocks, template.command_header)),
-        horizon=parse_horizon(prompt, 3.0),
-    )
 
 
 def _clipped(value: float | str | None, clip: float) -> float:
@@ -200,7 +72,7 @@ _AGENT_FIELDS = ("x", "y", "v", "heading", "length", "width")
 _AGENT_CLIPS = np.array([100.0, 100.0, 60.0, 10.0, 30.0, 10.0])
 
 
-def _agent_blocks(inputs: Sequence[PromptInputs]) -> np.ndarray:
+def _agent_blocks(inputs: Sequence[ParsedPrompt]) -> np.ndarray:
     """(N, MAX_AGENTS · AGENT_FEATURES) agent features of a batch: per agent present, x, y,
     v, cos h, sin h, length, width (each clipped; 0 where missing or not finite) and the type
     one-hot; all zeros for an empty slot."""
@@ -252,12 +124,12 @@ def _history_block(history: np.ndarray) -> np.ndarray:
     return out.reshape(len(history), -1)
 
 
-def state_vectors(inputs: Sequence[PromptInputs]) -> np.ndarray:
-    """The (N, ``STATE_DIM``) float32 vectors of history, agents and goal (raw units; the model
+def state_vectors(inputs: Sequence[ParsedPrompt]) -> np.ndarray:
+    """The (N, ``STATE_VECTOR_DIM``) float32 vectors of history, agents and goal (raw units; the model
     standardises them with statistics fitted on its training split). Histories of one length
     are handled as one array (a batch of prompts from one template)."""
     n = len(inputs)
-    out = np.zeros((n, STATE_DIM), dtype=np.float32)
+    out = np.zeros((n, STATE_VECTOR_DIM), dtype=np.float32)
     h_end = HISTORY_STEPS * HISTORY_FEATURES
     lengths = {len(p.history) for p in inputs}
     if len(lengths) == 1:
@@ -274,7 +146,7 @@ def state_vectors(inputs: Sequence[PromptInputs]) -> np.ndarray:
 
 
 def _mirror_signs() -> np.ndarray:
-    signs = np.ones(STATE_DIM, dtype=np.float32)
+    signs = np.ones(STATE_VECTOR_DIM, dtype=np.float32)
     h_end = HISTORY_STEPS * HISTORY_FEATURES
     signs[1:h_end:HISTORY_FEATURES] = -1.0  # history y
     signs[4:h_end:HISTORY_FEATURES] = -1.0  # history heading
@@ -285,11 +157,11 @@ def _mirror_signs() -> np.ndarray:
     return signs
 
 
-#: (STATE_DIM,) ±1: a state vector times these is the one of the scene mirrored left to right
+#: (STATE_VECTOR_DIM,) ±1: a state vector times these is the one of the scene mirrored left to right
 #: (every y and heading negated), for the compact model's mirror augmentation.
 MIRROR_SIGNS = _mirror_signs()
 
 
-def state_vector(inputs: PromptInputs) -> np.ndarray:
-    """``state_vectors`` of one prompt, (``STATE_DIM``,)."""
+def state_vector(inputs: ParsedPrompt) -> np.ndarray:
+    """``state_vectors`` of one prompt, (``STATE_VECTOR_DIM``,)."""
     return state_vectors([inputs])[0]

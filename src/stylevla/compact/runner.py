@@ -27,7 +27,7 @@ import torch
 from stylevla.compact.data import encode_inputs, image_array, load_image
 from stylevla.compact.model import CompactVLA
 from stylevla.compact.text import TEXT_DIM
-from stylevla.compact.train import load_model, predict_physical
+from stylevla.compact.train import load_model, load_model_template, predict_physical
 from stylevla.eval.runners.base import Runner, decode_data_url, last_user_turn
 from stylevla.eval.samples import EvalSample
 from stylevla.export.answer import format_states
@@ -41,6 +41,7 @@ class CompactRunner(Runner):
     def __init__(self, path: str | os.PathLike[str], threads: int | None = None) -> None:
         path = Path(path)
         model, self.normalizer, self.encoder = load_model(path)
+        self.template = load_model_template(path)
         self.model = model.fused_for_inference()
         if threads:
             torch.set_num_threads(int(threads))
@@ -62,7 +63,7 @@ class CompactRunner(Runner):
 
     def predict_arrays(self, prompts: Sequence[str], images: Sequence[np.ndarray]) -> np.ndarray:
         """(N, T, 5) physical states for prompts and frames already made ``image_array``s."""
-        batch = encode_inputs(prompts, images)
+        batch = encode_inputs(prompts, images, self.template)
         text = self.encoder.encode(batch.commands)
         with self._lock, torch.inference_mode():
             pred = self._policy(
@@ -74,7 +75,7 @@ class CompactRunner(Runner):
             )
         out = pred.numpy().astype(np.float64)
         steps = self.model.config.horizon_steps
-        asked = {round(float(h) / KINEMATIC_DT) for h in batch.horizons}
+        asked = {round(float(h) / KINEMATIC_DT) for h in batch.horizons if np.isfinite(h)}
         if asked - {steps}:
             raise ValueError(
                 f"the prompt asks for {sorted(asked)} states; this model predicts {steps}"

@@ -54,7 +54,8 @@ from stylevla.compact.prompt_inputs import MIRROR_SIGNS
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
-from stylevla.export.llava import read_export_meta
+from stylevla.export.llava import export_template, read_export_meta
+from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate, load_template, save_template
 from stylevla.kinematics import KINEMATIC_DT
 from stylevla.train.config import COMPACT_MODEL, config_from_dict, load_config_dict
 from stylevla.train.data import NORMALIZER_NAME, Normalizer
@@ -66,6 +67,9 @@ FIGURE_NAME = "train_dynamics.png"
 CONFIG_NAME = "compact_config.json"
 MODEL_FILE = "model.pt"
 MODEL_CONFIG_NAME = "model_config.json"
+#: The prompt template of the training export, saved with the model: the runner reads prompts
+#: with it (``export.prompt_parse``), so a ``--template`` wording parses as in training.
+TEMPLATE_NAME = "prompt_template.json"
 FINAL_DIR = "final"
 CHECKPOINTS_DIR = "checkpoints"
 
@@ -272,6 +276,7 @@ def save_model(
     norm.save(tmp / NORMALIZER_NAME)
     encoder.save(tmp / EMBEDDINGS_NAME)
     atomic_write_json(tmp / CONFIG_NAME, cfg.to_dict())
+    save_template(tmp / TEMPLATE_NAME, export_template(cfg.export_dir))
     shutil.rmtree(out, ignore_errors=True)
     os.replace(tmp, out)
     return out
@@ -294,6 +299,16 @@ def load_model(path: str | os.PathLike[str]) -> tuple[CompactVLA, Normalizer, Co
         Normalizer.load(path / NORMALIZER_NAME),
         CommandEncoder.load(path / EMBEDDINGS_NAME),
     )
+
+
+def load_model_template(path: str | os.PathLike[str]) -> PromptTemplate:
+    """The prompt template a model saved by ``save_model`` was trained with (``final/`` of a
+    RUN_DIR, or a checkpoint); the default wording for a model saved without one."""
+    path = Path(path)
+    if (path / FINAL_DIR / MODEL_FILE).is_file():
+        path = path / FINAL_DIR
+    file = path / TEMPLATE_NAME
+    return load_template(file) if file.is_file() else DEFAULT_TEMPLATE
 
 
 def _checkpoints(run_dir: Path) -> list[Path]:

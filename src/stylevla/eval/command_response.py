@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from stylevla.eval.counterfactual import DISTINCT_ADE_M, pairwise_ade
-from stylevla.kinematics import KINEMATIC_DT
+from stylevla.kinematics import KINEMATIC_DT, constant_velocity_positions
 from stylevla.styles import STYLES
 
 #: Features of the command-response test, in report order.
@@ -76,11 +76,12 @@ def agent_positions(agents: Sequence[Mapping[str, Any]], steps: int, dt: float) 
     if not agents:
         return np.zeros((0, steps, 2))
     t = np.arange(1, steps + 1) * dt
-    x = np.array([float(a["x"]) for a in agents])[:, None]
-    y = np.array([float(a["y"]) for a in agents])[:, None]
-    v = np.array([float(a.get("v") or 0.0) for a in agents])[:, None]
-    h = np.array([float(a.get("heading") or 0.0) for a in agents])[:, None]
-    return np.stack([x + v * np.cos(h) * t, y + v * np.sin(h) * t], axis=-1)
+
+    def column(key: str) -> np.ndarray:
+        return np.array([float(a.get(key) or 0.0) for a in agents])[:, None]
+
+    x, y = constant_velocity_positions(column("x"), column("y"), column("v"), column("heading"), t)
+    return np.stack([x, y], axis=-1)
 
 
 def trajectory_response_features(

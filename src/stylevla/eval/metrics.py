@@ -15,7 +15,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from stylevla.kinematics import KINEMATIC_DT, consistency_errors
+from stylevla.kinematics import KINEMATIC_DT, consistency_errors, wrap_angle
 
 #: Keys of ``per_sample_metrics``' result, in report order.
 METRIC_KEYS: tuple[str, ...] = ("ade", "fde", "psr", "mr", "kce", "mae_v", "mae_heading")
@@ -27,11 +27,6 @@ MR_FDE_M = 2.0
 GENERATED_ONLY: tuple[str, ...] = ("ade", "fde", "kce", "mae_v", "mae_heading")
 #: Samples per block of the vectorised computation (cache-sized).
 _BLOCK = 4096
-
-
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """``angle`` wrapped to (−π, π] (π stays π, −π becomes π)."""
-    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
 
 
 def _check_states(name: str, arr: np.ndarray) -> np.ndarray:

@@ -13,7 +13,6 @@ y left → left), otherwise in metres with the same orientation.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
 
+from stylevla.export.llava import export_template
+from stylevla.export.prompt_parse import parse_prompt
+from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
 from stylevla.kinematics import KINEMATIC_DT
 from stylevla.styles import STYLES
 
@@ -33,9 +35,6 @@ from stylevla.styles import STYLES
 BEV_SPAN_M = 60.0
 #: Trajectory line width: thick enough to tell five apart at report size.
 LINE_WIDTH = 2.5
-_GOAL = re.compile(
-    r"x\s*=\s*([+-]?\d+(?:\.\d+)?)\s*m\s*,\s*y\s*=\s*([+-]?\d+(?:\.\d+)?)\s*m", re.IGNORECASE
-)
 
 
 def bev_pixels(x: np.ndarray, y: np.ndarray, width: int, height: int) -> tuple[np.ndarray, ...]:
@@ -45,13 +44,17 @@ def bev_pixels(x: np.ndarray, y: np.ndarray, width: int, height: int) -> tuple[n
     return (width - 1) / 2 - np.asarray(y) * s, (height - 1) / 2 - np.asarray(x) * s
 
 
-def goal_from_prompt(prompt: str) -> tuple[float, float] | None:
-    """The goal point ``(x, y)`` from the prompt's Goal section, or None if there is none."""
-    idx = prompt.lower().rfind("goal region")
-    if idx < 0:
+def goal_from_prompt(
+    prompt: str, template: PromptTemplate = DEFAULT_TEMPLATE
+) -> tuple[float, float] | None:
+    """The goal point ``(x, y)`` of the prompt's Goal section (``export.prompt_parse``), or None
+    if it has none."""
+    try:
+        goal = parse_prompt(prompt, template).goal
+    except ValueError:  # no history: not a prompt of ours
         return None
-    m = _GOAL.search(prompt, idx)
-    return (float(m.group(1)), float(m.group(2))) if m else None
+    x, y = goal.get("x"), goal.get("y")
+    return None if x is None or y is None else (float(x), float(y))
 
 
 def _prompt(rec: dict[str, Any]) -> str:
@@ -106,6 +109,7 @@ def qualitative_figure(
     if not picked:
         return None
     export_dir = Path(export_dir)
+    template = export_template(export_dir)
     fig, axes = plt.subplots(1, len(picked), figsize=(4.2 * len(picked), 4.6), squeeze=False)
     colours = _colours(len(runs))
     for ax, i in zip(axes[0], picked, strict=True):
@@ -114,7 +118,7 @@ def qualitative_figure(
         to_xy, use_img = _frame_axes(ax, export_dir, rec)
         ox, oy = to_xy(np.array([0.0]), np.array([0.0]))
         ax.plot(ox, oy, marker="^", color="white" if use_img else "black", ms=7, ls="none")
-        goal = goal_from_prompt(_prompt(rec))
+        goal = goal_from_prompt(_prompt(rec), template)
         if goal is not None:
             gx, gy = to_xy(np.array([goal[0]]), np.array([goal[1]]))
             ax.plot(gx, gy, marker="*", color="gold", mec="black", ms=13, ls="none", label="goal")

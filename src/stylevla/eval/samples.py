@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from stylevla.export.llava import llava_path
-from stylevla.export.prompts import IMAGE_TOKEN
+from stylevla.export.prompt_parse import strip_image_token
 
 #: Horizon assumed for a record whose meta has none (the standard horizon).
 DEFAULT_HORIZON = 3.0
@@ -36,15 +36,6 @@ class EvalSample:
     def horizon(self) -> float:
         """The answer horizon in s (from meta; the standard 3 s if missing)."""
         return float(self.meta.get("horizon") or DEFAULT_HORIZON)
-
-
-def strip_image_token(text: str) -> str:
-    """The human turn without the LLaVA ``<image>`` token (and the newline behind it)."""
-    if text.startswith(IMAGE_TOKEN):
-        text = text[len(IMAGE_TOKEN) :]
-        if text.startswith("\n"):
-            text = text[1:]
-    return text.replace(IMAGE_TOKEN, "")
 
 
 def _turn(conversations: list[dict[str, Any]], who: str) -> str:

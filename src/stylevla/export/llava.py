@@ -22,6 +22,7 @@ Design:
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -80,6 +81,16 @@ def read_export_meta(export_dir: str | os.PathLike[str]) -> dict[str, Any]:
     ``{}`` for a directory written without one."""
     path = Path(export_dir) / META_NAME
     return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+
+
+def export_template(export_dir: str | os.PathLike[str]) -> PromptTemplate:
+    """The prompt template ``export_meta.json`` says the export was written with (the default
+    for an export written without one); unknown fields of a newer writer are ignored."""
+    data = read_export_meta(export_dir).get("template")
+    if not data:
+        return DEFAULT_TEMPLATE
+    names = {f.name for f in dataclasses.fields(PromptTemplate)}
+    return PromptTemplate(**{k: v for k, v in data.items() if k in names})
 
 
 def llava_path(out_dir: str | os.PathLike[str], split: str) -> Path:

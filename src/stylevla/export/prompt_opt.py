@@ -48,14 +48,13 @@ from dspy.utils.exceptions import AdapterParseError
 from stylevla.dataset.instance import FUTURE_DT
 from stylevla.dataset.store import atomic_write_json
 from stylevla.export.answer import parse_answer_strict
-from stylevla.export.llava import VIEWS, llava_path, read_export_meta
+from stylevla.export.llava import VIEWS, export_template, llava_path
+from stylevla.export.prompt_parse import parse_prompt, strip_image_token
 from stylevla.export.prompts import (
-    _PLACEHOLDER_RE,
-    DEFAULT_TEMPLATE,
-    IMAGE_TOKEN,
+    PLACEHOLDER_RE,
     PromptTemplate,
-    _common_values,
-    _fill,
+    common_values,
+    fill_placeholders,
     save_template,
 )
 
@@ -73,7 +72,7 @@ _MARKER_RE = re.compile(r"\[\[ ## \w+ ## \]\]")
 
 # --------------------------------------------------------------------------- wording <-> template
 def _placeholders(text: str) -> set[str]:
-    return set(_PLACEHOLDER_RE.findall(text))
+    return set(PLACEHOLDER_RE.findall(text))
 
 
 def base_instruction(template: PromptTemplate, view: str) -> str:
@@ -139,7 +138,7 @@ class PromptContext:
 
     def fill(self, text: str) -> str:
         """``text`` with this export's placeholder values filled in."""
-        return _fill(text, self.values)
+        return fill_placeholders(text, self.values)
 
     def render(self, template: PromptTemplate, scene: str, command: str) -> str:
         """The prompt ``template`` gives for these scene sections and command: the same text
@@ -174,15 +173,6 @@ def _check_view(view: str) -> None:
         raise ValueError(f"view must be one of {', '.join(VIEWS)}, got {view!r}")
 
 
-def _export_template(export_dir: Path) -> PromptTemplate:
-    """The template ``export_meta.json`` says the export was written with (default if absent)."""
-    data = read_export_meta(export_dir).get("template")
-    if not data:
-        return DEFAULT_TEMPLATE
-    names = {f.name for f in dataclasses.fields(PromptTemplate)}
-    return PromptTemplate(**{k: v for k, v in data.items() if k in names})
-
-
 def _split_prompt(prompt: str, ctx: PromptContext, command: str) -> str:
     """The scene sections of an exported prompt (between the intro and the Style Command)."""
     head = ctx.fill(getattr(ctx.base, INTRO_FIELDS[ctx.view])) + "\n\n"
@@ -202,22 +192,6 @@ def _split_prompt(prompt: str, ctx: PromptContext, command: str) -> str:
             "re-export the dataset"
         )
     return prompt[len(head) : len(prompt) - len(tail)]
-
-
-def _current_state(scene: str, ctx: PromptContext) -> np.ndarray:
-    """(5,) ``[x, y, v, a, heading]`` of the last history row (t = 0) in ``scene``."""
-    header = "\n".join([ctx.fill(ctx.base.history_header), ctx.fill(ctx.base.history_columns)])
-    at = scene.find(header + "\n")
-    if at < 0:
-        raise ValueError("no ego vehicle history table in the prompt")
-    table = _PARAGRAPH_RE.split(scene[at + len(header) + 1 :], maxsplit=1)[0]
-    rows = [line for line in table.split("\n") if line.strip()]
-    if not rows:
-        raise ValueError("the ego vehicle history table is empty")
-    cells = [c.strip() for c in rows[-1].split(",")]
-    if len(cells) != 6:
-        raise ValueError(f"history row {rows[-1]!r} does not have 6 columns")
-    return np.array([float("nan") if c == "n/a" else float(c) for c in cells[1:]])
 
 
 def load_dev_set(
@@ -244,17 +218,17 @@ def load_dev_set(
     if len(horizons) != 1:
         raise ValueError(f"{path} mixes horizons {horizons}")
     horizon = horizons[0]
-    ctx = PromptContext(_export_template(export_dir), view, horizon, _common_values(horizon))
+    ctx = PromptContext(export_template(export_dir), view, horizon, common_values(horizon))
     order = np.random.default_rng(seed).permutation(len(records))[:dev]
     samples = []
     for i in sorted(int(k) for k in order):
         rec = records[i]
         human, gpt = rec["conversations"][0]["value"], rec["conversations"][1]["value"]
-        prompt = human.removeprefix(IMAGE_TOKEN + "\n")
+        prompt = strip_image_token(human)
         command = rec["meta"]["command"]
         try:
             scene = _split_prompt(prompt, ctx, command)
-            current = _current_state(scene, ctx)
+            current = parse_prompt(prompt, ctx.base).current_state
         except ValueError as exc:
             raise ValueError(f"{path}, sample {rec['id']}: {exc}") from None
         samples.append(

@@ -168,7 +168,7 @@ PLACEHOLDERS: tuple[str, ...] = (
     "v_min",
     "v_max",
 )
-_PLACEHOLDER_RE = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
+PLACEHOLDER_RE = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
 
 @dataclass(frozen=True)
@@ -229,7 +229,7 @@ class PromptTemplate:
             value = getattr(self, field.name)
             if not isinstance(value, str):
                 raise ValueError(f"template field {field.name!r} must be a string")
-            unknown = sorted(set(_PLACEHOLDER_RE.findall(value)) - set(PLACEHOLDERS))
+            unknown = sorted(set(PLACEHOLDER_RE.findall(value)) - set(PLACEHOLDERS))
             if unknown:
                 raise ValueError(
                     f"template field {field.name!r} uses unknown placeholder(s) {unknown}; "
@@ -273,12 +273,13 @@ def _num(value: Any, decimals: int) -> str:
     return format_number(value, decimals) if math.isfinite(value) else "n/a"
 
 
-def _fill(text: str, values: Mapping[str, str]) -> str:
+def fill_placeholders(text: str, values: Mapping[str, str]) -> str:
     """Replace the ``{name}`` placeholders present in ``values``; everything else is literal."""
-    return _PLACEHOLDER_RE.sub(lambda m: values.get(m.group(1), m.group(0)), text)
+    return PLACEHOLDER_RE.sub(lambda m: values.get(m.group(1), m.group(0)), text)
 
 
-def _common_values(horizon: float) -> dict[str, str]:
+def common_values(horizon: float) -> dict[str, str]:
+    """The values of the placeholders that do not depend on the row (history, radius, horizon)."""
     n_states = round(horizon / FUTURE_DT)
     return {
         "history_s": _num(HISTORY_DT * (HISTORY_STEPS - 1), 1),
@@ -292,7 +293,10 @@ def _common_values(horizon: float) -> dict[str, str]:
 
 
 def _history_section(row: Mapping[str, Any], t: PromptTemplate, values: Mapping[str, str]) -> str:
-    lines = [_fill(t.history_header, values), _fill(t.history_columns, values)]
+    lines = [
+        fill_placeholders(t.history_header, values),
+        fill_placeholders(t.history_columns, values),
+    ]
     for r in row.get("ego_history") or []:
         lines.append(", ".join([_num(r[0], 1), *(_num(v, 2) for v in r[1:5]), _num(r[5], 3)]))
     return "\n".join(lines)
@@ -301,8 +305,13 @@ def _history_section(row: Mapping[str, Any], t: PromptTemplate, values: Mapping[
 def _agents_section(row: Mapping[str, Any], t: PromptTemplate, values: Mapping[str, str]) -> str:
     agents = list(row.get("agents") or [])[:MAX_AGENTS]
     if not agents:
-        return "\n".join([_fill(t.agents_header, values), _fill(t.agents_none, values)])
-    lines = [_fill(t.agents_header, values), _fill(t.agents_columns, values)]
+        return "\n".join(
+            [fill_placeholders(t.agents_header, values), fill_placeholders(t.agents_none, values)]
+        )
+    lines = [
+        fill_placeholders(t.agents_header, values),
+        fill_placeholders(t.agents_columns, values),
+    ]
     for a in agents:
         lines.append(
             ", ".join(
@@ -334,25 +343,25 @@ def _goal_section(row: Mapping[str, Any], t: PromptTemplate, values: Mapping[str
     )
     kind = goal.get("kind")
     position = {"lanelet": t.goal_lanelet, "route_end": t.goal_route_end}.get(kind, t.goal_shape)
-    parts = [_fill(position, vals)]
+    parts = [fill_placeholders(position, vals)]
     lo, hi = goal.get("time_min_s"), goal.get("time_max_s")
     started = lo is None or lo <= 0.0
     if hi is not None and hi < 0.0:
         pass  # the window has passed: nothing to ask for
     elif hi is not None and not started:
-        parts.append(_fill(t.goal_time_between, vals))
+        parts.append(fill_placeholders(t.goal_time_between, vals))
     elif hi is not None:
-        parts.append(_fill(t.goal_time_by, vals))
+        parts.append(fill_placeholders(t.goal_time_by, vals))
     elif not started:
-        parts.append(_fill(t.goal_time_after, vals))
+        parts.append(fill_placeholders(t.goal_time_after, vals))
     v_lo, v_hi = goal.get("v_min"), goal.get("v_max")
     if v_lo is not None and v_hi is not None:
-        parts.append(_fill(t.goal_speed_between, vals))
+        parts.append(fill_placeholders(t.goal_speed_between, vals))
     elif v_lo is not None:
-        parts.append(_fill(t.goal_speed_min, vals))
+        parts.append(fill_placeholders(t.goal_speed_min, vals))
     elif v_hi is not None:
-        parts.append(_fill(t.goal_speed_max, vals))
-    return "\n".join([_fill(t.goal_header, vals), " ".join(parts)])
+        parts.append(fill_placeholders(t.goal_speed_max, vals))
+    return "\n".join([fill_placeholders(t.goal_header, vals), " ".join(parts)])
 
 
 def _prompt(
@@ -365,15 +374,15 @@ def _prompt(
     h = float(row["horizon_s"] if horizon is None else horizon)
     if h <= 0:
         raise ValueError(f"horizon must be positive, got {h}")
-    values = _common_values(h)
+    values = common_values(h)
     intro = template.bev_intro if with_agents else template.fpv_intro
-    sections = [_fill(intro, values), _fill(template.frame_note, values)]
+    sections = [fill_placeholders(intro, values), fill_placeholders(template.frame_note, values)]
     sections.append(_history_section(row, template, values))
     if with_agents:
         sections.append(_agents_section(row, template, values))
     sections.append(_goal_section(row, template, values))
-    sections.append("\n".join([_fill(template.command_header, values), command]))
-    sections.append(_fill(template.answer_instruction, values))
+    sections.append("\n".join([fill_placeholders(template.command_header, values), command]))
+    sections.append(fill_placeholders(template.answer_instruction, values))
     return "\n\n".join(sections)
 
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from stylevla.export.answer import parse_answer_strict
 from stylevla.export.llava import llava_path
+from stylevla.export.prompt_parse import split_human_turn
 
 #: Arguments the HF ``TrainingArguments`` must get for this data pipeline: without
 #: ``remove_unused_columns=False`` the Trainer drops the columns ``forward`` does not take
@@ -52,7 +53,6 @@ _VISION_TOKENS: tuple[str, ...] = (
     "<|vision_end|>",
     "<|vision_pad|>",
 )
-_IMAGE_PREFIX = "<image>\n"
 
 
 # --------------------------------------------------------------------------- normaliser
@@ -164,13 +164,6 @@ class Normalizer:
 
 
 # --------------------------------------------------------------------------- dataset
-def _split_human(value: str) -> str:
-    """The prompt text of a LLaVA human turn (``<image>\\n`` + prompt)."""
-    if not value.startswith(_IMAGE_PREFIX) or "<image>" in value[len(_IMAGE_PREFIX) :]:
-        raise ValueError("human turn must start with exactly one '<image>\\n'")
-    return value[len(_IMAGE_PREFIX) :]
-
-
 def load_records(
     export_dir: str | os.PathLike[str], split: str, limit: int | None = None
 ) -> list[dict[str, Any]]:
@@ -246,7 +239,10 @@ class LlavaTrajectoryDataset:
             "messages": [
                 {
                     "role": "user",
-                    "content": [{"type": "image"}, {"type": "text", "text": _split_human(human)}],
+                    "content": [
+                        {"type": "image"},
+                        {"type": "text", "text": split_human_turn(human)},
+                    ],
                 },
                 {"role": "assistant", "content": [{"type": "text", "text": gpt}]},
             ],

@@ -19,7 +19,8 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any
 
-from stylevla.eval.samples import EvalSample, strip_image_token
+from stylevla.eval.samples import EvalSample
+from stylevla.export.prompt_parse import strip_image_token
 
 #: Env var that holds the API key of ``openai:`` models unless told otherwise.
 DEFAULT_API_KEY_ENV = "OPENAI_API_KEY"

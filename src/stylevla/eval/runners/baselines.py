@@ -1,10 +1,12 @@
 """Reference baselines: ground truth and physics extrapolations of the ego history.
 
-Design: a physics baseline reads what a model reads, the prompt text: the Ego Vehicle History
-table (0.5 s at 10 Hz, ego frame, oldest first; the last row is the current state at t = 0) and
-the horizon of the answer instruction. So in-process evaluation and ``stylevla serve`` (which only
+Design: a physics baseline reads what a model reads, the prompt text, with the project's one
+prompt reader (``export.prompt_parse``, the export's template): the Ego Vehicle History table
+(0.5 s at 10 Hz, ego frame, oldest first; the last row is the current state at t = 0) and the
+horizon of the answer instruction. So in-process evaluation and ``stylevla serve`` (which only
 gets the prompt) give the same answer text, from the same rounded numbers a model sees. It
-returns T = horizon / 0.5 s states formatted with ``export.answer.format_answer``:
+returns T = horizon / 0.5 s states formatted with ``export.answer.format_states``, from the
+project's one set of motion models (``kinematics``):
 
 - constant velocity: v constant, a = 0, heading kept;
 - constant acceleration: the current a along the current heading, which is exactly the paper's
@@ -27,7 +29,6 @@ from __future__ import annotations
 
 import math
 import os
-import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -37,61 +38,28 @@ import numpy as np
 from stylevla.eval.counterfactual import counterfactual_queries, state_style, style_futures
 from stylevla.eval.runners.base import Runner, last_user_turn
 from stylevla.eval.samples import DEFAULT_HORIZON, EvalSample, load_samples
-from stylevla.export.answer import format_answer, format_states
-from stylevla.export.llava import read_export_meta
+from stylevla.export.answer import format_states
+from stylevla.export.llava import export_template, read_export_meta
+from stylevla.export.prompt_parse import parse_prompt
+from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
 from stylevla.export.splits import SPLITS
-from stylevla.kinematics import KINEMATIC_DT, extrapolate_positions
-
-_NUM = r"[+-]?(?:\d+\.?\d*|\.\d+)"
-#: A history row: six comma-separated numbers (agent rows start with an id and a type word).
-_HISTORY_ROW = re.compile(rf"^\s*({_NUM}|n/a)(?:\s*,\s*({_NUM}|n/a)){{5}}\s*$")
-_HORIZON_TO = re.compile(rf"to t = ({_NUM}) s")
-_N_STATES = re.compile(r"(\d+) future ego states")
-#: Integration steps per 0.5 s of the CTRA model.
-CTRA_SUBSTEPS = 50
+from stylevla.kinematics import (
+    KINEMATIC_DT,
+    constant_acceleration,
+    constant_velocity,
+    ctra,
+    fit_yaw_rate,
+)
 
 
-def parse_history(prompt: str) -> np.ndarray:
-    """The ego history table of a prompt as (K, 6) ``[t, x, y, v, a, heading]`` (NaN for
-    ``n/a``): the first block of consecutive lines with six numbers. ``ValueError`` if none."""
-    rows: list[list[float]] = []
-    for line in prompt.splitlines():
-        if _HISTORY_ROW.match(line):  # float() reads "nan" (and ignores the spaces)
-            rows.append(list(map(float, line.replace("n/a", "nan").split(","))))
-        elif rows:
-            break
-    if not rows:
-        raise ValueError("the prompt has no ego history table")
-    return np.array(rows, dtype=np.float64)
-
-
-def parse_horizon(prompt: str, default: float | None = None) -> float:
-    """The answer horizon asked for in the prompt's answer instruction (``... to t = 3.0 s``,
-    else ``N future ego states`` × 0.5 s), else ``default``; ``ValueError`` if neither."""
-    m = _HORIZON_TO.search(prompt)
-    if m:
-        return float(m.group(1))
-    m = _N_STATES.search(prompt)
-    if m:
-        return int(m.group(1)) * KINEMATIC_DT
-    if default is None:
-        raise ValueError("the prompt does not say the horizon")
-    return float(default)
-
-
-def _current(history: np.ndarray) -> tuple[float, float, float, float, float]:
-    """(x, y, v, a, heading) of the last history row; missing a → 0, missing v is an error."""
+def _current(history: np.ndarray) -> np.ndarray:
+    """(5,) ``[x, y, v, a, heading]`` of the last history row; missing a → 0, missing x, y or
+    heading → 0, a missing speed is an error."""
     x, y, v, a, h = (float(c) for c in history[-1, 1:6])
     if not math.isfinite(v):
         raise ValueError("the current speed is missing from the ego history")
     x, y, h = (c if math.isfinite(c) else 0.0 for c in (x, y, h))
-    return x, y, v, a if math.isfinite(a) else 0.0, h
-
-
-def _wrap(angle: float) -> float:
-    """``angle`` wrapped to (−π, π]."""
-    w = math.atan2(math.sin(angle), math.cos(angle))
-    return math.pi if w == -math.pi else w
+    return np.array([x, y, v, a if math.isfinite(a) else 0.0, h])
 
 
 def _n_states(horizon: float) -> int:
@@ -101,115 +69,35 @@ def _n_states(horizon: float) -> int:
     return n
 
 
-def constant_velocity(history: np.ndarray, horizon: float) -> np.ndarray:
-    """(T, 6) rows ``[t, x, y, v, a, heading]``: the current speed kept along the heading."""
-    x, y, v, _, h = _current(history)
-    rows = []
-    for k in range(1, _n_states(horizon) + 1):
-        x, y = extrapolate_positions(x, y, v, 0.0, h)
-        rows.append([k * KINEMATIC_DT, x, y, v, 0.0, h])
-    return np.array(rows, dtype=np.float64)
-
-
-def constant_acceleration(history: np.ndarray, horizon: float) -> np.ndarray:
-    """(T, 6) rows: the current acceleration along the heading (paper eq.), stopping at v = 0."""
-    x, y, v, a, h = _current(history)
-    dt = KINEMATIC_DT
-    rows = []
-    for k in range(1, _n_states(horizon) + 1):
-        if v + a * dt >= 0.0:
-            x, y = extrapolate_positions(x, y, v, a, h, dt)
-            v = v + a * dt
-        else:  # it stops within this step: travel v²/(2|a|), then stand
-            d = v * v / (2.0 * -a) if a < 0 else 0.0
-            x, y = x + d * math.cos(h), y + d * math.sin(h)
-            v, a = 0.0, 0.0
-        rows.append([k * dt, x, y, v, a, h])
-    return np.array(rows, dtype=np.float64)
-
-
-def fit_yaw_rates(t: np.ndarray, heading: np.ndarray) -> np.ndarray:
-    """Least-squares slopes (N,) of unwrapped headings (N, K) over times (N, K), in rad/s.
-
-    NaN entries are left out of a row's fit; a row with fewer than two finite (t, heading)
-    pairs, or no spread in t, gets 0. Vectorised over rows so a batch of prompts is fitted in
-    one call (the compact model's motion prior); ``fit_yaw_rate`` is the one-history form.
-    """
-    t = np.atleast_2d(np.asarray(t, dtype=np.float64))
-    h = np.atleast_2d(np.asarray(heading, dtype=np.float64))
-    ok = np.isfinite(t) & np.isfinite(h)
-    if ok.all():
-        hh = np.unwrap(h, axis=1)
-    else:
-        # unwrap over each row's finite headings only: a missing entry repeats the previous
-        # finite one (leading ones the first), which adds no jump and is then left out of the fit
-        idx = np.maximum.accumulate(np.where(ok, np.arange(h.shape[1]), -1), axis=1)
-        idx = np.where(idx < 0, np.argmax(ok, axis=1)[:, None], idx)
-        hh = np.unwrap(np.take_along_axis(np.where(ok, h, 0.0), idx, axis=1), axis=1)
-    n = ok.sum(axis=1)
-    safe_n = np.maximum(n, 1)[:, None]
-    t0, h0 = np.where(ok, t, 0.0), np.where(ok, hh, 0.0)
-    tc = np.where(ok, t0 - t0.sum(axis=1, keepdims=True) / safe_n, 0.0)
-    hc = np.where(ok, h0 - h0.sum(axis=1, keepdims=True) / safe_n, 0.0)
-    den = (tc * tc).sum(axis=1)
-    good = (n >= 2) & (den > 0)
-    return np.where(good, (tc * hc).sum(axis=1) / np.where(good, den, 1.0), 0.0)
-
-
-def fit_yaw_rate(history: np.ndarray) -> float:
-    """Least-squares slope of the unwrapped history headings over t (rad/s); 0 if < 2 rows."""
-    return float(fit_yaw_rates(history[None, :, 0], history[None, :, 5])[0])
-
-
-def ctra(history: np.ndarray, horizon: float) -> np.ndarray:
-    """(T, 6) rows: constant turn rate (fitted) and acceleration (current), integrated with
-    ``CTRA_SUBSTEPS`` midpoint steps per 0.5 s; stops at v = 0 (turning stops too)."""
-    x, y, v, a, h = _current(history)
-    omega = fit_yaw_rate(history)
-    dt = KINEMATIC_DT / CTRA_SUBSTEPS
-    rows = []
-    for k in range(1, _n_states(horizon) + 1):
-        for _ in range(CTRA_SUBSTEPS):
-            if v <= 0.0 and a <= 0.0:
-                v, a = 0.0, 0.0
-                break
-            step = dt
-            if v + a * dt < 0.0:  # stops inside this substep
-                step = v / -a
-            hm = h + 0.5 * omega * step
-            d = v * step + 0.5 * a * step * step
-            x, y = x + d * math.cos(hm), y + d * math.sin(hm)
-            v, h = v + a * step, h + omega * step
-            if step < dt:
-                v, a = 0.0, 0.0
-        rows.append([k * KINEMATIC_DT, x, y, v, a, _wrap(h)])
-    return np.array(rows, dtype=np.float64)
-
-
-PHYSICS: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
-    "constant-velocity": constant_velocity,
-    "constant-acceleration": constant_acceleration,
-    "ctra": ctra,
+#: Each physics baseline as (history (K, 6), number of states) → (T, 5) states.
+PHYSICS: dict[str, Callable[[np.ndarray, int], np.ndarray]] = {
+    "constant-velocity": lambda hist, n: constant_velocity(_current(hist), n),
+    "constant-acceleration": lambda hist, n: constant_acceleration(_current(hist), n),
+    "ctra": lambda hist, n: ctra(_current(hist), fit_yaw_rate(hist[:, 0], hist[:, 5]), n),
 }
 BASELINES: tuple[str, ...] = ("ground-truth", *PHYSICS, "oracle", "rollout-style")
 
 
 class PhysicsBaseline(Runner):
-    """A physics extrapolation of the prompt's ego history (see the module docstring)."""
+    """A physics extrapolation of the prompt's ego history (see the module docstring); the
+    prompt is read with ``template`` (the export's, when made with ``export_dir``)."""
 
-    def __init__(self, kind: str) -> None:
+    def __init__(self, kind: str, template: PromptTemplate = DEFAULT_TEMPLATE) -> None:
         if kind not in PHYSICS:
             raise ValueError(f"unknown physics baseline {kind!r}; one of {', '.join(PHYSICS)}")
         super().__init__(f"baseline:{kind}", {"kind": kind, "source": "prompt ego history"})
         self._fn = PHYSICS[kind]
+        self.template = template
 
     def answer(self, prompt: str, horizon: float | None = None) -> str:
-        """The answer text for ``prompt`` (horizon from the prompt unless given)."""
-        horizon = parse_horizon(prompt, DEFAULT_HORIZON) if horizon is None else horizon
-        return format_answer(self._fn(parse_history(prompt), float(horizon)))
+        """The answer text for ``prompt``: the horizon its answer instruction asks for, else
+        ``horizon``, else the standard 3 s."""
+        parsed = parse_prompt(prompt, self.template)
+        h = parsed.horizon or horizon or DEFAULT_HORIZON
+        return format_states(self._fn(parsed.history, _n_states(float(h))))
 
     def predict(self, sample: EvalSample) -> str:
-        return self.answer(sample.prompt, parse_horizon(sample.prompt, sample.horizon))
+        return self.answer(sample.prompt, sample.horizon)
 
     def predict_messages(self, messages: list[dict[str, Any]]) -> str:
         prompt, _ = last_user_turn(messages)
@@ -280,5 +168,6 @@ def make_baseline(
     if name in EXPORT_ANSWERS:
         return ExportAnswerBaseline(name, export_dir)
     if name in PHYSICS:
-        return PhysicsBaseline(name)
+        template = DEFAULT_TEMPLATE if export_dir is None else export_template(export_dir)
+        return PhysicsBaseline(name, template)
     raise ValueError(f"unknown baseline {name!r}; one of {', '.join(BASELINES)}")
