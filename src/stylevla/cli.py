@@ -639,7 +639,7 @@ def serve(model, host, port, export_dir, base_url, api_key_env, max_tokens, devi
 )
 def report(run_dirs, out) -> None:
     """Put evaluated runs side by side: the paper's table columns, per style, figures (md, CSV, JSON)."""
-    from stylevla.eval.report import compare_runs
+    from stylevla.eval.evaluate import compare_runs
 
     console.print(f"report: {compare_runs(list(run_dirs), out)}")
 
@@ -661,7 +661,7 @@ def train(config_path: Path, overrides, deepspeed) -> None:
     """
     from contextlib import nullcontext
 
-    from stylevla.train.cli_glue import main_train
+    from stylevla.experiments.runs import main_train
     from stylevla.train.config import is_compact, load_config_dict
 
     try:
@@ -716,7 +716,7 @@ def train(config_path: Path, overrides, deepspeed) -> None:
 def ablate(config_path, variants, subsets, out, split, limit, max_tokens, overrides) -> None:
     """Train each loss variant (× data subset) with the same seed and data order, evaluate
     each with the harness, and write one table and figure. OVERRIDES are key=value."""
-    from stylevla.train.ablate import run_ablation
+    from stylevla.experiments.ablate import run_ablation
 
     names = [v.strip() for v in variants.split(",") if v.strip()]
     try:
@@ -754,7 +754,7 @@ def ablate(config_path, variants, subsets, out, split, limit, max_tokens, overri
 )
 def merge(checkpoint: Path, out: Path) -> None:
     """Merge a checkpoint's LoRA adapter into its base model (servable by vLLM / LMDeploy)."""
-    from stylevla.train.cli_glue import main_merge
+    from stylevla.experiments.runs import main_merge
 
     console.print(f"merged model: {main_merge(checkpoint, out)}")
 
@@ -806,7 +806,7 @@ def prompt_optimize(
     export_dir, model, base_url, api_key_env, dev, trials, depth, seed, view, no_image, out
 ) -> None:
     """Optimise the instruction with DSPy (COPRO) on a dev split, scored by the trajectory metrics."""
-    from stylevla.export.prompt_opt import main_optimize
+    from stylevla.eval.prompt_opt import main_optimize
 
     try:
         r = main_optimize(

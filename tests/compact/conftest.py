@@ -57,7 +57,7 @@ def compact_overrides(export_dir, out_dir, **extra) -> list[str]:
 @pytest.fixture(scope="session")
 def compact_run(compact_export, tmp_path_factory):
     """RUN_DIR of a compact model trained 40 steps on ``compact_export``."""
-    from stylevla.train.cli_glue import main_train
+    from stylevla.experiments.runs import main_train
 
     out = tmp_path_factory.mktemp("compact_run")
     return main_train("configs/train/compact_bev.yaml", compact_overrides(compact_export, out))

@@ -17,7 +17,7 @@ from stylevla.eval.parse import parse_answer
 from stylevla.eval.run import load_predictions, run_predictions
 from stylevla.eval.runners import make_runner
 from stylevla.eval.samples import load_samples
-from stylevla.train.cli_glue import main_train
+from stylevla.experiments.runs import main_train
 from stylevla.train.figures import read_log
 
 from ..serving import LocalServer
@@ -159,7 +159,7 @@ def test_config_errors_are_clear(compact_export, tmp_path):
 
 
 def test_ablation_trains_each_variant_once_and_writes_one_table(compact_export, tmp_path):
-    from stylevla.train.ablate import run_ablation
+    from stylevla.experiments.ablate import run_ablation
 
     overrides = compact_overrides(compact_export, tmp_path / "unused", max_steps=8, logging_steps=1)
     report = run_ablation(CONFIG, ["reg", "reg+pikc"], [None], overrides, tmp_path / "abl")

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from ..export.conftest import export_data  # noqa: F401  (the export tests' dataset, shared)
+
 DT = 0.5
 CURRENT = np.array([0.0, 0.0, 2.0, 0.0, 0.0])  # ego frame: x = y = heading = 0, v0 = 2, a0 = 0
 H = math.pi - 0.05  # a ground-truth heading just below +π; the prediction is just above −π

@@ -313,7 +313,7 @@ def test_a_killed_counterfactual_eval_resumes_without_asking_again(export_dir, t
 
 
 def test_report_shows_command_response_beside_the_references(export_dir, tmp_path):
-    from stylevla.eval.report import compare_runs
+    from stylevla.eval.evaluate import compare_runs
 
     runs = []
     for name in ("oracle", "constant-velocity"):

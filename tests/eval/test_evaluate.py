@@ -16,9 +16,8 @@ from stylevla.eval.adherence import (
     scene_contrast,
     style_contrast,
 )
-from stylevla.eval.evaluate import evaluate_run, load_split
+from stylevla.eval.evaluate import compare_runs, evaluate_run, load_split
 from stylevla.eval.plots import bev_pixels, goal_from_prompt, pick_scene
-from stylevla.eval.report import compare_runs
 from stylevla.export.llava import export_dataset
 from stylevla.styles import STYLES
 

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from stylevla.export.prompt_opt import template_from_instruction
+from stylevla.eval.prompt_opt import template_from_instruction
 from stylevla.export.prompt_parse import (
     parse_prompt,
     sentence_regex,

@@ -41,8 +41,8 @@ def tiny(tmp_path_factory):
     """(model, processor) of a tiny random Qwen2.5-VL."""
     from transformers import AutoModelForImageTextToText
 
-    from stylevla.eval.runners.hf_runner import load_vl_processor
     from stylevla.train.tiny import build_tiny_qwen_vl
+    from stylevla.vlm import load_vl_processor
 
     path = build_tiny_qwen_vl(tmp_path_factory.mktemp("tiny_vl"))
     model = AutoModelForImageTextToText.from_pretrained(path).eval()

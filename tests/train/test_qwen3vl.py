@@ -39,7 +39,7 @@ def run_dir(small_bev_export, tmp_path_factory):
 def test_tiny_qwen3_vl_is_a_real_qwen3_vl(run_dir):
     from transformers import AutoConfig, AutoModelForImageTextToText
 
-    from stylevla.eval.runners.hf_runner import load_vl_processor
+    from stylevla.vlm import load_vl_processor
 
     tiny = run_dir / "tiny_model"
     config = AutoConfig.from_pretrained(tiny)

@@ -265,6 +265,6 @@ def test_train_writes_the_figure_and_merge_loads(export, tiny_path, tmp_path):
     name = "model.language_model.layers.0.self_attn.q_proj.weight"
     sd, bd = model.state_dict(), base.state_dict()
     assert not torch.equal(sd[name], bd[name])  # the adapter was folded in
-    from stylevla.eval.runners.hf_runner import load_vl_processor
+    from stylevla.vlm import load_vl_processor
 
     assert load_vl_processor(merged) is not None

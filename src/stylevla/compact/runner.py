@@ -28,7 +28,7 @@ from stylevla.compact.data import encode_inputs, image_array, load_image
 from stylevla.compact.model import CompactVLA
 from stylevla.compact.text import TEXT_DIM
 from stylevla.compact.train import load_model, load_model_template, predict_physical
-from stylevla.eval.runners.base import Runner, decode_data_url, last_user_turn
+from stylevla.eval.runners.base import Runner, RunnerContext, decode_data_url, last_user_turn
 from stylevla.eval.samples import EvalSample
 from stylevla.export.answer import format_states
 from stylevla.kinematics import KINEMATIC_DT
@@ -143,3 +143,8 @@ def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., t
             problem = exc
     warnings.warn(f"compact: tracing failed ({problem}); answering eagerly", stacklevel=2)
     return policy
+
+
+def from_spec(name: str, context: RunnerContext, **settings: Any) -> CompactRunner:
+    """``compact:RUN_DIR`` for the runner registry (``eval.runners``)."""
+    return CompactRunner(name, **settings)

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import os
 
-from stylevla.eval.runners.base import DEFAULT_API_KEY_ENV, Runner, make_runner
+from stylevla.eval.runners import make_runner
+from stylevla.eval.runners.base import DEFAULT_API_KEY_ENV, Runner
 
 
 def runner_from_options(

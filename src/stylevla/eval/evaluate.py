@@ -22,6 +22,7 @@ import json
 import math
 import os
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,44 +40,29 @@ from stylevla.eval.counterfactual import (
 )
 from stylevla.eval.metrics import METRIC_KEYS, aggregate, per_sample_metrics
 from stylevla.eval.parse import parse_answer
+from stylevla.eval.report import run_names, write_comparison, write_run_report
+from stylevla.eval.run import META_NAME, PREDICTIONS_NAME, read_prediction_file
 from stylevla.eval.samples import load_samples
 from stylevla.eval.score import mean_score, sample_scores, table_score
+from stylevla.export.llava import STYLE_FILTERS_NAME, read_llava_split
 from stylevla.styles import STYLES
 
-PREDICTIONS_NAME = "predictions.jsonl"
-RUN_META_NAME = "meta.json"
 METRICS_NAME = "metrics.json"
-REPORT_NAME = "report.md"
 FIGURES_DIR = "figures"
-STYLE_FILTERS_NAME = "style_filters.json"
 METRICS_VERSION = 2
 
 
 # --------------------------------------------------------------------------- loading
 def load_split(export_dir: str | os.PathLike[str], split: str) -> list[dict[str, Any]]:
     """The LLaVA records of ``EXPORT_DIR/llava_{split}.json``."""
-    path = Path(export_dir) / f"llava_{split}.json"
-    return json.loads(path.read_text(encoding="utf-8"))
+    return read_llava_split(export_dir, split)
 
 
 def read_predictions(path: str | os.PathLike[str]) -> tuple[dict[str, dict[str, Any]], int]:
-    """``({id: line}, n_bad_lines)`` from a predictions.jsonl; for a repeated id the last line
-    wins (a resumed run appends), unparsable lines (a crash mid-write) are counted and skipped."""
-    out: dict[str, dict[str, Any]] = {}
-    bad = 0
-    p = Path(path)
-    if not p.exists():
-        return out, 0
-    with p.open(encoding="utf-8") as fh:
-        for line in fh:
-            if not line.strip():
-                continue
-            try:
-                obj = json.loads(line)
-                out[str(obj["id"])] = obj
-            except (json.JSONDecodeError, KeyError, TypeError):
-                bad += 1
-    return out, bad
+    """``({id: line}, n_bad_lines)`` from a predictions.jsonl (``eval.run``'s reader); for a
+    repeated id the last line wins (a resumed run appends)."""
+    lines, bad = read_prediction_file(path)
+    return {str(rec["id"]): rec for rec in lines}, bad
 
 
 def _ground_truth(rec: dict[str, Any], horizon: float | None) -> np.ndarray:
@@ -105,7 +91,7 @@ def load_run(
     ``n_bad_lines``, ``unknown_ids`` (lines whose id is not in the split).
     """
     run_dir = Path(run_dir)
-    meta_path = run_dir / RUN_META_NAME
+    meta_path = run_dir / META_NAME
     meta = json.loads(meta_path.read_text(encoding="utf-8")) if meta_path.exists() else {}
     if export_dir is None:
         if not meta.get("export_dir"):
@@ -447,7 +433,6 @@ def evaluate_run(
     in the all-samples numbers (``counts.missing``).
     """
     from stylevla.eval.plots import figures_for_runs
-    from stylevla.eval.report import write_run_report
 
     run = load_run(run_dir, export_dir)
     metrics = _finite(compute_metrics(run))
@@ -459,3 +444,43 @@ def evaluate_run(
     atomic_write_json(run_dir / METRICS_NAME, metrics)
     write_run_report(run_dir, metrics)
     return metrics
+
+
+# --------------------------------------------------------------------------- comparison
+def _load_metrics(run_dir: Path) -> dict[str, Any]:
+    path = run_dir / METRICS_NAME
+    if not path.exists():
+        return evaluate_run(run_dir)
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def compare_runs(
+    run_dirs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[str]
+) -> Path:
+    """Side-by-side report of runs (``stylevla report``): ``report.md``, ``comparison.csv``,
+    ``comparison.json`` and ``figures/`` in ``out_dir``, one row per run (model name from its
+    meta). Runs without a ``metrics.json`` are evaluated first. Returns the path of
+    ``report.md``."""
+    from stylevla.eval.plots import figures_for_runs
+
+    out_dir = Path(out_dir)
+    dirs = [Path(d) for d in run_dirs]
+    all_metrics = [_load_metrics(d) for d in dirs]
+    names = run_names(
+        [str(m.get("model") or d.name) for m, d in zip(all_metrics, dirs, strict=True)], dirs
+    )
+    runs, run_metrics = [], []
+    for d, n, m in zip(dirs, names, all_metrics, strict=True):
+        try:
+            run = load_run(d)
+        except (OSError, ValueError):
+            continue
+        run["model"] = n
+        runs.append(run)
+        run_metrics.append(m)
+    fig_paths: list[Path] = []
+    if runs:
+        fig_paths = figures_for_runs(
+            runs, runs[0]["export_dir"], out_dir / FIGURES_DIR, run_metrics
+        )
+    return write_comparison(out_dir, names, dirs, all_metrics, fig_paths)

@@ -1,6 +1,7 @@
 """Markdown/CSV/JSON reports of evaluated runs (``metrics.json``) — one run, or several compared.
 
-Design: one row builder (``table_row``) turns a ``metrics.json`` dict into the paper's columns
+Design: pure text from ``metrics.json`` dicts (this module never evaluates: ``eval.evaluate``
+computes the numbers and calls it). One row builder (``table_row``) turns a ``metrics.json`` dict into the paper's columns
 (Score, PSR, MR, ADE, FDE, KCE, Time) plus generation rate, MAE_v, MAE_heading and style
 adherence, so ``report.md`` of a run, ``stylevla report``'s side-by-side table, its CSV and its
 JSON all show the same numbers. Rates print as percent. Which form each column uses is stated
@@ -11,7 +12,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -19,6 +19,9 @@ from typing import Any
 
 from stylevla.dataset.store import atomic_write_json, atomic_write_text
 from stylevla.eval.command_response import FEATURES as RESPONSE_FEATURES
+
+#: The report of a run (RUN_DIR) and of a comparison (REPORT_DIR).
+REPORT_NAME = "report.md"
 
 #: (key, header, format) of the table columns, in order.
 COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -351,37 +354,30 @@ def run_report_markdown(metrics: Mapping[str, Any]) -> str:
 
 def write_run_report(run_dir: str | os.PathLike[str], metrics: Mapping[str, Any]) -> Path:
     """Write ``RUN_DIR/report.md`` (atomic) from the run's metrics; returns its path."""
-    return atomic_write_text(Path(run_dir) / "report.md", run_report_markdown(metrics))
+    return atomic_write_text(Path(run_dir) / REPORT_NAME, run_report_markdown(metrics))
 
 
-def _load_metrics(run_dir: Path) -> dict[str, Any]:
-    path = run_dir / "metrics.json"
-    if not path.exists():
-        from stylevla.eval.evaluate import evaluate_run
+def run_names(models: Sequence[str], dirs: Sequence[Path]) -> list[str]:
+    """Row names of compared runs: the model, with the folder name where a model repeats."""
+    names = list(models)
+    for i, n in enumerate(models):
+        if models.count(n) > 1:
+            names[i] = f"{n} ({dirs[i].name})"
+    return names
 
-        return evaluate_run(run_dir)
-    return json.loads(path.read_text(encoding="utf-8"))
 
-
-def compare_runs(
-    run_dirs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[str]
+def write_comparison(
+    out_dir: str | os.PathLike[str],
+    names: Sequence[str],
+    dirs: Sequence[Path],
+    all_metrics: Sequence[Mapping[str, Any]],
+    fig_paths: Sequence[Path] = (),
 ) -> Path:
-    """Side-by-side report of runs: ``report.md``, ``comparison.csv``, ``comparison.json`` and
-    ``figures/`` in ``out_dir``, one row per run (model name from its meta). Runs without a
-    ``metrics.json`` are evaluated first. Returns the path of ``report.md``."""
-    from stylevla.eval.evaluate import load_run
-    from stylevla.eval.plots import figures_for_runs
-
+    """``report.md``, ``comparison.csv`` and ``comparison.json`` of runs' metrics side by side
+    (one row per run, in order) into ``out_dir``; ``fig_paths`` are linked. Returns the path of
+    ``report.md``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    dirs = [Path(d) for d in run_dirs]
-    all_metrics = [_load_metrics(d) for d in dirs]
-    names = [str(m.get("model") or d.name) for m, d in zip(all_metrics, dirs, strict=True)]
-    seen: dict[str, int] = {}
-    for i, n in enumerate(names):  # disambiguate two runs of one model
-        seen[n] = seen.get(n, 0) + 1
-        if seen[n] > 1 or names.count(n) > 1:
-            names[i] = f"{n} ({dirs[i].name})"
     rows = [table_row(m) for m in all_metrics]
     records = [
         {
@@ -400,19 +396,6 @@ def compare_runs(
     for rec in records:
         writer.writerow({k: "" if v is None else v for k, v in rec.items()})
     atomic_write_text(out_dir / "comparison.csv", buf.getvalue())
-
-    fig_paths: list[Path] = []
-    runs, run_metrics = [], []
-    for d, n, m in zip(dirs, names, all_metrics, strict=True):
-        try:
-            run = load_run(d)
-        except (OSError, ValueError):
-            continue
-        run["model"] = n
-        runs.append(run)
-        run_metrics.append(m)
-    if runs:
-        fig_paths = figures_for_runs(runs, runs[0]["export_dir"], out_dir / "figures", run_metrics)
     splits = sorted({str(m.get("split")) for m in all_metrics})
     text = [
         "# Comparison of runs\n",
@@ -422,12 +405,12 @@ def compare_runs(
         _md_table(list(zip(names, rows, strict=True)), "model"),
         FORM_NOTES,
         f"> {PAPER_NOTE}\n",
+        _compare_response_md(names, all_metrics),
     ]
-    text.append(_compare_response_md(names, all_metrics))
     if fig_paths:
         text.append("## Figures\n")
         text.extend(f"![{p.stem}]({p.relative_to(out_dir)})\n" for p in fig_paths)
-    return atomic_write_text(out_dir / "report.md", "\n".join(text))
+    return atomic_write_text(out_dir / REPORT_NAME, "\n".join(text))
 
 
 def _compare_response_md(names: Sequence[str], all_metrics: Sequence[Mapping[str, Any]]) -> str:

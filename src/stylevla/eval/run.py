@@ -81,23 +81,36 @@ def _redact(text: str | None, secrets: list[str]) -> str | None:
     return text
 
 
-def read_prediction_lines(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """The complete JSON lines of a predictions file, in order (torn or corrupt lines skipped)."""
+def read_prediction_file(path: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], int]:
+    """``(lines, skipped)``: the complete JSON lines of a predictions file in order, and how
+    many were skipped — a torn last line (the run was killed while writing it) or a line that
+    does not decode to an object with an ``id``. The one reader of ``predictions.jsonl``."""
     path = Path(path)
     if not path.is_file():
-        return []
-    out = []
+        return [], 0
+    out, skipped = [], 0
     with open(path, encoding="utf-8") as fh:
         for line in fh:
             if not line.endswith("\n"):
-                break  # a torn last line: the run was killed while writing it
+                skipped += 1  # a torn last line
+                break
+            if not line.strip():
+                continue
             try:
                 rec = json.loads(line)
             except json.JSONDecodeError:
+                skipped += 1
                 continue
             if isinstance(rec, dict) and "id" in rec:
                 out.append(rec)
-    return out
+            else:
+                skipped += 1
+    return out, skipped
+
+
+def read_prediction_lines(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The complete JSON lines of a predictions file, in order (torn or corrupt lines skipped)."""
+    return read_prediction_file(path)[0]
 
 
 def load_predictions(run_dir: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:

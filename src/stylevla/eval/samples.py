@@ -8,13 +8,12 @@ futures, agents). Image paths are resolved against EXPORT_DIR.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stylevla.export.llava import llava_path
+from stylevla.export.llava import llava_path, read_llava_split
 from stylevla.export.prompt_parse import strip_image_token
 
 #: Horizon assumed for a record whose meta has none (the standard horizon).
@@ -54,15 +53,7 @@ def load_samples(
     record (with its index) or duplicate ids."""
     export_dir = Path(export_dir)
     path = llava_path(export_dir, split)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found; export the dataset first (stylevla export)")
-    records = json.loads(path.read_text(encoding="utf-8"))
-    if not isinstance(records, list):
-        raise ValueError(f"{path}: expected a JSON list of records")
-    if limit is not None:
-        if limit < 0:
-            raise ValueError(f"limit must be non-negative, got {limit}")
-        records = records[:limit]
+    records = read_llava_split(export_dir, split, limit)
     samples: list[EvalSample] = []
     seen: set[str] = set()
     for i, rec in enumerate(records):

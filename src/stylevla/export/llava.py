@@ -55,6 +55,8 @@ IMAGES_DIR = "images"
 HF_DIR = "hf"
 LLAMAFACTORY_DIR = "llamafactory"
 META_NAME = "export_meta.json"
+#: Per-style MCD Gaussians fitted on the training split's answers (style adherence).
+STYLE_FILTERS_NAME = "style_filters.json"
 LLAVA_NAME = "llava_{split}.json"
 #: Rows per Parquet row group / encoding chunk of the HF export (bounded memory with images).
 HF_CHUNK_ROWS = 100
@@ -96,6 +98,25 @@ def export_template(export_dir: str | os.PathLike[str]) -> PromptTemplate:
 def llava_path(out_dir: str | os.PathLike[str], split: str) -> Path:
     """``EXPORT_DIR/llava_{split}.json``."""
     return Path(out_dir) / LLAVA_NAME.format(split=split)
+
+
+def read_llava_split(
+    export_dir: str | os.PathLike[str], split: str, limit: int | None = None
+) -> list[dict[str, Any]]:
+    """The records of ``EXPORT_DIR/llava_{split}.json`` in file order (the first ``limit``):
+    the one reader of the file (evaluation, training, prompt optimisation). A missing file is a
+    ``FileNotFoundError`` that says to export first, anything but a JSON list a ``ValueError``."""
+    path = llava_path(export_dir, split)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found; export the dataset first (stylevla export)")
+    records = json.loads(path.read_text(encoding="utf-8"))
+    if not isinstance(records, list):
+        raise ValueError(f"{path}: expected a JSON list of records")
+    if limit is not None:
+        if limit < 0:
+            raise ValueError(f"limit must be non-negative, got {limit}")
+        records = records[: int(limit)]
+    return records
 
 
 def hf_path(out_dir: str | os.PathLike[str], split: str) -> Path:
@@ -486,9 +507,6 @@ def export_dataset(
     }
     atomic_write_json(out_dir / META_NAME, summary)
     return {k: v for k, v in summary.items() if k not in ("scenarios", "template")}
-
-
-STYLE_FILTERS_NAME = "style_filters.json"
 
 
 def _write_style_filters(out_dir: Path, train: Sequence[Mapping[str, Any]], seed: int) -> None:

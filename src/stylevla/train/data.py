@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from stylevla.export.answer import parse_answer_strict
-from stylevla.export.llava import llava_path
+from stylevla.export.llava import llava_path, read_llava_split
 from stylevla.export.prompt_parse import split_human_turn
 
 #: Arguments the HF ``TrainingArguments`` must get for this data pipeline: without
@@ -167,12 +167,8 @@ class Normalizer:
 def load_records(
     export_dir: str | os.PathLike[str], split: str, limit: int | None = None
 ) -> list[dict[str, Any]]:
-    """The LLaVA records of ``split`` (first ``limit`` if given)."""
-    path = llava_path(export_dir, split)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found; export the dataset first")
-    records = json.loads(path.read_text(encoding="utf-8"))
-    return records if limit is None else records[: int(limit)]
+    """The LLaVA records of ``split`` (first ``limit`` if given; ``export.llava``'s reader)."""
+    return read_llava_split(export_dir, split, limit)
 
 
 def record_states(record: Mapping[str, Any]) -> np.ndarray:

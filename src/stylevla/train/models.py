@@ -124,7 +124,7 @@ def load_model_and_processor(cfg: TrainConfig) -> tuple[nn.Module, Any]:
     from peft import LoraConfig, get_peft_model
     from transformers import AutoModelForImageTextToText
 
-    from stylevla.eval.runners.hf_runner import load_vl_processor
+    from stylevla.vlm import load_vl_processor
 
     path = resolve_model_path(cfg)
     bf16 = resolve_bf16(cfg)

@@ -9,7 +9,7 @@ torchvision). ``build_tiny_qwen_vl`` saves model + processor to a folder that
 ``AutoProcessor`` / ``AutoModelForImageTextToText`` load like a hub checkpoint, so the runner and
 trainer code paths are exercised end to end in seconds. Its outputs are garbage text.
 The Qwen3-VL processor is ``Qwen3VLProcessor`` without its video processor (torchvision), see
-``stylevla.eval.runners.hf_runner.no_video_processor_class``.
+``stylevla.vlm.no_video_processor_class``.
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def _train_tokenizer(vocab_size: int, extra_texts: tuple[str, ...] = (), qwen_sp
 
 def _processor(arch: str, tokenizer, image_processor):
     """The arch's processor without a video processor (that one needs torchvision)."""
-    from stylevla.eval.runners.hf_runner import no_video_processor_class
+    from stylevla.vlm import no_video_processor_class
 
     cls = no_video_processor_class(arch)
     return cls(image_processor=image_processor, tokenizer=tokenizer, chat_template=CHAT_TEMPLATE)

@@ -61,10 +61,12 @@ from stylevla.train.models import (
     resolve_model_path,
     text_hidden_size,
 )
+from stylevla.vlm import EXTRA_TRAINABLE_NAME, load_extra_trainable, load_vl_processor
 
 HEAD_NAME = "head.pt"
 UNCERTAINTY_NAME = "uncertainty.pt"
-EXTRA_NAME = "extra_trainable.pt"
+#: Vision / merger weights trained in full, kept next to the adapter (``stylevla.vlm``).
+EXTRA_NAME = EXTRA_TRAINABLE_NAME
 LOG_NAME = "train_log.jsonl"
 FIGURE_NAME = "train_dynamics.png"
 RUN_INFO_NAME = "run_info.json"
@@ -275,9 +277,8 @@ def load_extras(model: nn.Module, checkpoint: str | os.PathLike[str]) -> None:
         weights.load_state_dict(
             torch.load(ckpt / UNCERTAINTY_NAME, map_location="cpu", weights_only=True)
         )
-    from stylevla.eval.runners.hf_runner import load_extra_trainable
 
-    load_extra_trainable(model, ckpt)  # the one loader of EXTRA_NAME, shared with the runner
+    load_extra_trainable(model, ckpt)  # the one loader of EXTRA_NAME (stylevla.vlm)
 
 
 def attach_head_and_loss(
@@ -471,7 +472,6 @@ def merge(checkpoint_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str
     from peft import PeftModel
     from transformers import AutoModelForImageTextToText
 
-    from stylevla.eval.runners.hf_runner import load_vl_processor
     from stylevla.train.config import load_config
 
     ckpt = Path(checkpoint_dir)
@@ -485,12 +485,7 @@ def merge(checkpoint_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str
     dtype = torch.bfloat16 if bf16 else torch.float32
     base = AutoModelForImageTextToText.from_pretrained(base_path, dtype=dtype)
     model = PeftModel.from_pretrained(base, str(ckpt))
-    if (ckpt / EXTRA_NAME).is_file():
-        extra = torch.load(ckpt / EXTRA_NAME, map_location="cpu", weights_only=True)
-        params = dict(model.named_parameters())
-        with torch.no_grad():
-            for name, value in extra.items():
-                params[name].copy_(value.to(params[name].dtype))
+    load_extra_trainable(model, ckpt)
     merged = model.merge_and_unload()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

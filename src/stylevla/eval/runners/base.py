@@ -4,8 +4,9 @@ Design: a runner turns an ``EvalSample`` (in-process evaluation) or OpenAI-forma
 (``stylevla serve``) into the model's raw answer text; parsing and scoring happen outside, so raw
 outputs can be re-scored without asking the model again. ``settings`` holds what identifies the
 run (sampling settings, checkpoint, endpoint) and never a secret. ``make_runner`` picks the
-implementation by the spec's prefix (``baseline:``, ``openai:``, ``hf:``, ``compact:``). A runner may raise; the
-caller records the error. Runners are used from several threads at once.
+implementation by the spec's prefix through the registry in ``eval/runners/__init__.py``; each
+runner module has a ``from_spec(name, context, **settings)``. A runner may raise; the caller
+records the error. Runners are used from several threads at once.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import io
 import os
 import threading
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -139,48 +141,13 @@ def decode_data_url(url: str):
         raise ValueError(f"the image data URL cannot be decoded: {exc}") from None
 
 
-# --------------------------------------------------------------------------- registry
-def make_runner(
-    spec: str,
-    base_url: str | None = None,
-    api_key_env: str = DEFAULT_API_KEY_ENV,
-    export_dir: str | os.PathLike[str] | None = None,
-    **settings: Any,
-) -> Runner:
-    """The runner for ``spec``:
+# --------------------------------------------------------------------------- construction
+@dataclass(frozen=True)
+class RunnerContext:
+    """What a runner may need besides its spec and settings: the endpoint of ``openai:``, the
+    env var with its key (never the key itself), and the export (served ground truth, the
+    export's prompt template)."""
 
-    - ``baseline:ground-truth|constant-velocity|constant-acceleration|ctra`` (``export_dir``
-      lets ground-truth answer served requests by looking the prompt up in the export);
-    - ``openai:NAME`` with ``base_url`` (any OpenAI-compatible server), the key read from the
-      env var ``api_key_env``; ``settings``: temperature, max_tokens, timeout, max_retries,
-      backoff, rate_limit, top_p, seed, system;
-    - ``hf:PATH[:ADAPTER]`` a local transformers VLM, optionally with a peft LoRA adapter;
-      ``settings``: max_new_tokens, device, dtype;
-    - ``compact:RUN_DIR`` a trained compact VLA (``stylevla.compact``); ``settings``: threads.
-
-    Settings a runner does not know are an error (``TypeError``)."""
-    prefix, sep, rest = spec.partition(":")
-    if not sep or not rest:
-        raise ValueError(f"model spec must look like PREFIX:NAME, got {spec!r}")
-    if prefix == "baseline":
-        from stylevla.eval.runners.baselines import make_baseline
-
-        return make_baseline(rest, export_dir=export_dir, **settings)
-    if prefix == "openai":
-        from stylevla.eval.runners.openai_runner import OpenAIRunner
-
-        if not base_url:
-            raise ValueError("openai: models need a base URL (--base-url)")
-        return OpenAIRunner(rest, base_url=base_url, api_key_env=api_key_env, **settings)
-    if prefix == "hf":
-        from stylevla.eval.runners.hf_runner import HFRunner
-
-        path, _, adapter = rest.partition(":")
-        return HFRunner(path, adapter=adapter or None, **settings)
-    if prefix == "compact":
-        from stylevla.compact.runner import CompactRunner
-
-        return CompactRunner(rest, **settings)
-    raise ValueError(
-        f"unknown model prefix {prefix!r} in {spec!r}; use baseline:, openai:, hf: or compact:"
-    )
+    base_url: str | None = None
+    api_key_env: str = DEFAULT_API_KEY_ENV
+    export_dir: str | os.PathLike[str] | None = None

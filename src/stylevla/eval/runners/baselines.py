@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from stylevla.eval.counterfactual import counterfactual_queries, state_style, style_futures
-from stylevla.eval.runners.base import Runner, last_user_turn
+from stylevla.eval.runners.base import Runner, RunnerContext, last_user_turn
 from stylevla.eval.samples import DEFAULT_HORIZON, EvalSample, load_samples
 from stylevla.export.answer import format_states
 from stylevla.export.llava import export_template, read_export_meta
@@ -157,6 +157,11 @@ class ExportAnswerBaseline(Runner):
             return _export_answer(self.kind, self._by_prompt[prompt])
         except KeyError:
             raise ValueError("the prompt is not a sample of the export") from None
+
+
+def from_spec(name: str, context: RunnerContext, **settings: Any) -> Runner:
+    """``baseline:NAME`` for the runner registry (``eval.runners``)."""
+    return make_baseline(name, export_dir=context.export_dir, **settings)
 
 
 def make_baseline(

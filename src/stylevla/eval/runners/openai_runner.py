@@ -17,7 +17,7 @@ import threading
 import time
 from typing import Any
 
-from stylevla.eval.runners.base import DEFAULT_API_KEY_ENV, Runner, sample_messages
+from stylevla.eval.runners.base import DEFAULT_API_KEY_ENV, Runner, RunnerContext, sample_messages
 from stylevla.eval.samples import EvalSample
 
 #: HTTP statuses worth retrying.
@@ -150,3 +150,12 @@ class OpenAIRunner(Runner):
 
     def close(self) -> None:
         self._client.close()
+
+
+def from_spec(name: str, context: RunnerContext, **settings: Any) -> OpenAIRunner:
+    """``openai:NAME`` for the runner registry (``eval.runners``); needs a base URL."""
+    if not context.base_url:
+        raise ValueError("openai: models need a base URL (--base-url)")
+    return OpenAIRunner(
+        name, base_url=context.base_url, api_key_env=context.api_key_env, **settings
+    )

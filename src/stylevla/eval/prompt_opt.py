@@ -28,7 +28,6 @@ import base64
 import contextlib
 import dataclasses
 import io
-import json
 import logging
 import math
 import mimetypes
@@ -47,8 +46,12 @@ from dspy.utils.exceptions import AdapterParseError
 
 from stylevla.dataset.instance import FUTURE_DT
 from stylevla.dataset.store import atomic_write_json
+from stylevla.eval.metrics import per_sample_metrics
+from stylevla.eval.parse import parse_answer
+from stylevla.eval.runners.base import DEFAULT_API_KEY_ENV
+from stylevla.eval.score import sample_scores
 from stylevla.export.answer import parse_answer_strict
-from stylevla.export.llava import VIEWS, export_template, llava_path
+from stylevla.export.llava import VIEWS, export_template, llava_path, read_llava_split
 from stylevla.export.prompt_parse import parse_prompt, strip_image_token
 from stylevla.export.prompts import (
     PLACEHOLDER_RE,
@@ -206,9 +209,10 @@ def load_dev_set(
         raise ValueError(f"dev must be at least 1, got {dev}")
     export_dir = Path(export_dir)
     path = llava_path(export_dir, "val")
-    if not path.is_file():
-        raise ValueError(f"{path} does not exist; export the dataset first")
-    records = json.loads(path.read_text(encoding="utf-8"))
+    try:
+        records = read_llava_split(export_dir, "val")
+    except FileNotFoundError as exc:
+        raise ValueError(str(exc)) from None
     if not records:
         raise ValueError(f"{path} is empty; export with a positive val share")
     views = sorted({r["meta"]["view"] for r in records})
@@ -249,10 +253,6 @@ def load_dev_set(
 def score_answer(text: str, sample: DevSample, horizon: float) -> tuple[float, str | None]:
     """The unified score (``stylevla.eval``) of answer ``text`` for ``sample`` and the parse
     failure (``None`` if it parsed); a failed generation scores 0."""
-    from stylevla.eval.metrics import per_sample_metrics
-    from stylevla.eval.parse import parse_answer
-    from stylevla.eval.score import sample_scores
-
     gt = np.asarray(sample.gt, dtype=np.float64)
     result = parse_answer(text or "", horizon_s=horizon, dt=FUTURE_DT)
     states = None if result.states is None else np.asarray(result.states, dtype=np.float64)
@@ -527,7 +527,7 @@ def optimize_prompt(
 
 
 # --------------------------------------------------------------------------- CLI glue
-def make_lm(model: str, base_url: str, api_key_env: str = "OPENAI_API_KEY") -> dspy.LM:
+def make_lm(model: str, base_url: str, api_key_env: str = DEFAULT_API_KEY_ENV) -> dspy.LM:
     """A ``dspy.LM`` for an OpenAI-compatible endpoint; the key is taken from the environment
     variable ``api_key_env`` (``"none"`` if unset, for local servers) and never stored by us."""
     return dspy.LM(
@@ -549,7 +549,7 @@ def main_optimize(
     out: str | os.PathLike[str],
     model: str,
     base_url: str,
-    api_key_env: str = "OPENAI_API_KEY",
+    api_key_env: str = DEFAULT_API_KEY_ENV,
     view: str = "bev",
     dev: int = 16,
     trials: int = 4,

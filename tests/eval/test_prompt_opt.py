@@ -14,9 +14,8 @@ import dspy
 import pytest
 from dspy.utils.dummies import DummyLM
 
-from stylevla.export import prompt_opt
-from stylevla.export.llava import export_dataset, llava_path
-from stylevla.export.prompt_opt import (
+from stylevla.eval import prompt_opt
+from stylevla.eval.prompt_opt import (
     ScoreLedger,
     TrajectoryProgram,
     base_instruction,
@@ -26,6 +25,7 @@ from stylevla.export.prompt_opt import (
     report_path,
     template_from_instruction,
 )
+from stylevla.export.llava import export_dataset, llava_path
 from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate, load_template
 
 GOOD_MARK = "Read the style command twice before planning."

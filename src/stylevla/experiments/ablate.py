@@ -71,10 +71,10 @@ def run_ablation(
 ) -> Path:
     """Train and evaluate every (subset, variant); return the path of ``ablation.md``."""
     from stylevla.eval.cli_glue import runner_from_options
-    from stylevla.eval.evaluate import evaluate_run
-    from stylevla.eval.report import compare_runs, table_row
+    from stylevla.eval.evaluate import METRICS_NAME, compare_runs, evaluate_run
+    from stylevla.eval.report import table_row
     from stylevla.eval.run import run_predictions
-    from stylevla.train.cli_glue import main_train
+    from stylevla.experiments.runs import main_train
 
     say = on_stage or (lambda _msg: None)
     base = load_config_dict(config_path, list(overrides))
@@ -103,7 +103,7 @@ def run_ablation(
                 resume = ["resume_from_checkpoint=last"] if started else []
                 main_train(config_path, [*overrides, *extra, *resume])
             eval_dir = run_dir / "eval"
-            if not (eval_dir / "metrics.json").is_file():
+            if not (eval_dir / METRICS_NAME).is_file():
                 say(f"evaluating {name} on {split}")
                 runner = runner_from_options(_model_spec(base, run_dir), max_tokens=max_tokens)
                 try:
@@ -112,7 +112,7 @@ def run_ablation(
                     runner.close()
                 metrics = evaluate_run(eval_dir, export_dir)
             else:
-                metrics = json.loads((eval_dir / "metrics.json").read_text(encoding="utf-8"))
+                metrics = json.loads((eval_dir / METRICS_NAME).read_text(encoding="utf-8"))
             eval_dirs.append(eval_dir)
             records.append(
                 {"run": name, "variant": variant, "subset": subset, **table_row(metrics)}

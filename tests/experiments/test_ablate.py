@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from stylevla.train.ablate import run_ablation, run_name
+from stylevla.experiments.ablate import run_ablation, run_name
 from stylevla.train.figures import read_log
 
 
