@@ -17,7 +17,7 @@ from pathlib import Path
 from stylevla.dataset.build import BuildConfig, build_dataset
 from stylevla.export.llava import export_dataset
 from stylevla.render.run import RenderConfig, render_dataset
-from stylevla.train.cli_glue import main_train
+from stylevla.experiments.runs import main_train
 
 
 def main() -> None:
