@@ -57,8 +57,3 @@ def parse_styles(text: str | None) -> tuple[str, ...]:
     if unknown:
         raise ValueError(f"unknown style(s) {unknown}; choose from {', '.join(STYLES)}")
     return tuple(s for s in STYLES if s in wanted)
-
-
-def weight_matrix(styles: tuple[str, ...] = STYLES) -> np.ndarray:
-    """(n_styles, 6) weight matrix in ``STYLE_COST_TERMS`` order."""
-    return np.stack([TABLE_I[s].as_array() for s in styles])
