@@ -40,9 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import dspy
 import numpy as np
-from dspy.utils.exceptions import AdapterParseError
 
 from stylevla.dataset.instance import FUTURE_DT
 from stylevla.dataset.store import atomic_write_json
@@ -60,6 +58,10 @@ from stylevla.export.prompts import (
     fill_placeholders,
     save_template,
 )
+from stylevla.extras import require
+
+dspy = require("dspy")  # the [train] extra: a clear line when it is not installed
+AdapterParseError = require("dspy.utils.exceptions").AdapterParseError
 
 #: The template field holding the answer-format wording (the other optimised field is the
 #: view's intro, ``INTRO_FIELDS[view]``).

@@ -24,16 +24,14 @@ from typing import Any
 import torch
 from torch import nn
 
+from stylevla.extras import install_hint
 from stylevla.train.config import TINY_PREFIX, TrainConfig
 
 #: Module-name fragments that mark the vision→language merger (trained at ``merger_lr``).
 MERGER_KEYS: tuple[str, ...] = ("merger",)
 #: Module-name fragment of the vision tower.
 VISION_KEY = "visual"
-BNB_MISSING = (
-    "quantization='4bit' (QLoRA) needs bitsandbytes, which is not installed: "
-    "pip install bitsandbytes (CUDA only), or set quantization=none"
-)
+BNB_MISSING = f"quantization='4bit': {install_hint('bitsandbytes')}, or set quantization=none"
 
 
 def bitsandbytes_available() -> bool:
@@ -230,7 +228,7 @@ def make_optimizer(groups: list[dict[str, Any]], cfg: TrainConfig) -> tuple[Any,
     ``cfg.optimizer``, else ``torch.optim.AdamW``; ``name`` records which was used."""
     want = cfg.optimizer
     if want == "adamw_8bit" and not bitsandbytes_available():
-        raise ImportError("optimizer=adamw_8bit needs bitsandbytes: pip install bitsandbytes")
+        raise ImportError(f"optimizer=adamw_8bit: {install_hint('bitsandbytes')}")
     if want in ("auto", "adamw_8bit") and bitsandbytes_available():
         import bitsandbytes as bnb
 
