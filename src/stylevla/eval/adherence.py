@@ -36,7 +36,7 @@ from stylevla.dataset.conformance import StyleFilter, conformance_score, mahalan
 from stylevla.dataset.features import trajectory_features
 from stylevla.dataset.instance import CONFORMANCE_THRESHOLD
 from stylevla.eval.command_response import FEATURES as RESPONSE_FEATURES
-from stylevla.eval.command_response import trajectory_response_features
+from stylevla.eval.command_response import case_summary, trajectory_response_features
 from stylevla.kinematics import KINEMATIC_DT
 from stylevla.styles import STYLES
 
@@ -259,13 +259,13 @@ def style_contrast(
     gen_case = case & valid[:, None, None]
 
     def summary(c: np.ndarray, g: np.ndarray, a: np.ndarray) -> dict[str, float]:
-        nc, ng, na = int(c.sum()), int(g.sum()), int(a.sum())
+        counts = case_summary(c, a, g)  # the command-response counting, under this test's names
         return {
-            "cases": nc,
-            "cases_generated": ng,
-            "agree": na,
-            "agreement": na / ng if ng else float("nan"),
-            "agreement_all": na / nc if nc else float("nan"),
+            "cases": counts["cases"],
+            "cases_generated": counts["cases_answered"],
+            "agree": counts["agree"],
+            "agreement": counts["rate_answered"],
+            "agreement_all": counts["rate"],
         }
 
     names = list(CONTRAST_FEATURES) if n_feat == len(CONTRAST_FEATURES) else list(range(n_feat))

@@ -142,7 +142,9 @@ def _pair_differences(f: np.ndarray) -> np.ndarray:
         return f[:, j] - f[:, k]
 
 
-def _summary(cases: np.ndarray, agree: np.ndarray, both: np.ndarray) -> dict[str, Any]:
+def case_summary(cases: np.ndarray, agree: np.ndarray, both: np.ndarray) -> dict[str, Any]:
+    """Counts and rates of a set of cases: ``rate`` over all of them, ``rate_answered`` over
+    those whose answers parsed (``both``)."""
     n, na, ng = int(cases.sum()), int(agree.sum()), int((cases & both).sum())
     return {
         "cases": n,
@@ -187,18 +189,18 @@ def command_response(
     feats: dict[str, Any] = {}
     slopes = []
     for i, name in enumerate(FEATURES):
-        block = _summary(cases[..., i], agree[..., i], both[..., i])
+        block = case_summary(cases[..., i], agree[..., i], both[..., i])
         m = slope_ok[..., i]
         block["effect_size"] = _slope(dp[..., i][m], dg[..., i][m])
         feats[name] = block
         if np.isfinite(block["effect_size"]):
             slopes.append(block["effect_size"])
-    pooled = _summary(cases, agree, both)
+    pooled = case_summary(cases, agree, both)
     pooled["effect_size"] = float(np.mean(slopes)) if slopes else float("nan")
     return {
         "features": feats,
         "pairs": {
-            pair_name(j, k, styles): _summary(cases[:, p], agree[:, p], both[:, p])
+            pair_name(j, k, styles): case_summary(cases[:, p], agree[:, p], both[:, p])
             for p, (j, k) in enumerate(pairs)
         },
         "pooled": pooled,
