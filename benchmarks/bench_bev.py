@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from stylevla.dataset.build import bundled_scenarios
-from stylevla.render.bev import BevRenderer, encode_png, render_bev_mprenderer
+from stylevla.render.bev import BevRenderer, render_bev_mprenderer
+from stylevla.render.png import encode_png
 from stylevla.render.scene import RenderScene, scene_from_state
 from stylevla.scenarios.load import PLANNER_DT, EgoState, Episode, load_episodes
 

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stylevla.render.fpv import CameraConfig, FpvRenderer, encode_png
+from stylevla.render.fpv import CameraConfig, FpvRenderer
+from stylevla.render.png import encode_png
 from stylevla.render.scene import scene_from_state
 from stylevla.scenarios.load import EgoState, load_episodes
 

@@ -30,7 +30,6 @@ from stylevla.render.bev import (
     TRAFFIC_LIGHT_COLORS,
     TRAIL_COLOR,
     BevRenderer,
-    encode_png,
     obstacle_class,
     render_bev,
     world_to_pixel,
@@ -445,7 +444,7 @@ def test_static_polygon_obstacle(roads):
     )
 
 
-# -- reference backend and encoding -----------------------------------------------------------
+# -- reference backend ------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("heading", [0.0, math.pi / 2, -math.pi, 2.3])
@@ -469,26 +468,3 @@ def test_mprenderer_real_scene():
     ref = render_bev(scene_from_state(ep, ep.initial), size=224, backend="mprenderer")
     assert ref.shape == (224, 224, 3)
     assert (ref.astype(int).sum(axis=-1) < 3 * 250).mean() > 0.05
-
-
-def test_encode_png_roundtrip(roads):
-    import cv2
-
-    ep = roads(0.0)
-    img = render_bev(scene_from_state(ep, ego_at(ep, 40.0)))
-    data = encode_png(img)
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    back = cv2.cvtColor(
-        cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
-    )
-    assert np.array_equal(back, img)
-    assert len(data) < img.nbytes / 5
-    import io
-
-    from PIL import Image
-
-    Image.open(io.BytesIO(data)).verify()  # chunk CRCs and structure
-    odd = np.random.default_rng(0).integers(0, 256, (7, 13, 3), dtype=np.uint8)
-    assert np.array_equal(np.asarray(Image.open(io.BytesIO(encode_png(odd)))), odd)
-    with pytest.raises(ValueError):
-        encode_png(odd[:, :, 0])

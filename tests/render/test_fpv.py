@@ -6,7 +6,6 @@ import dataclasses
 import math
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 import shapely
@@ -16,14 +15,14 @@ from stylevla.render.fpv import (
     OBSTACLE_CLASSES,
     CameraConfig,
     FpvRenderer,
-    encode_png,
     place_trees,
     project_points,
 )
-from stylevla.render.scene import scene_from_state
-from stylevla.scenarios.load import EgoState, load_episodes
+from stylevla.render.scene import RenderScene, scene_from_state
+from stylevla.scenarios.load import EgoState, GoalSpec, ObstacleTable, load_episodes
 
 from ..conftest import SHARED_SCENARIOS, write_straight_road
+from .test_markings import _two_lanes
 
 SHARED_DIR = Path("/work/shared/scenarios")
 REAL_FILES = sorted(SHARED_DIR.glob("*.xml")) if SHARED_DIR.is_dir() else SHARED_SCENARIOS
@@ -104,6 +103,31 @@ def test_road_surface_visible_ahead(roads):
     # grass right of the road (the ego drives in the right lane): green dominates
     corner = img[-10:, -15:].reshape(-1, 3).mean(axis=0)
     assert corner[1] > corner[0] + 20 and corner[1] > corner[2] + 20
+
+
+@pytest.mark.parametrize("two_way", [False, True])
+def test_unknown_markings_painted_by_the_shared_rule(two_way):
+    """The line between two lanes the file leaves unmarked: dashed (same way), solid (two-way)."""
+    net = _two_lanes(two_way)  # lanelet 1 at y -1.75..1.75 driving +x, lanelet 2 on its left
+    ego = EgoState(0, -60.0, 0.0, 0.0, 10.0)
+    z = np.zeros((0, 1))
+    empty = ObstacleTable(np.zeros(0, np.int64), [], z[:, 0], z[:, 0], z[:, 0] > 0, z, z, z, z)
+    goal = GoalSpec("route_end", np.zeros(2), None, None, None)
+    scene = RenderScene("t", net, empty, 0, ego, ego.xy[None], goal, 0)
+    with FpvRenderer(net, seed=0) as r:
+        img = r.render(scene).astype(int)
+    xs = np.arange(-54.0, -30.0, 0.25)  # 6..30 m ahead of the ego
+    bright = []
+    for y in (1.75, -1.75):  # the shared line, the outer edge
+        uv = project_points(np.column_stack([xs, np.full_like(xs, y)]), ego, CAM)
+        cols, rows = uv[:, 0].astype(int), uv[:, 1].astype(int)
+        near = np.stack([img[rows, cols + d].min(axis=1) for d in (-1, 0, 1)]).max(axis=0)
+        bright.append(float((near > 150).mean()))
+    assert bright[1] > 0.95  # outer edge: solid
+    if two_way:
+        assert bright[0] > 0.95
+    else:
+        assert 0.2 < bright[0] < 0.6  # 3 m dashes every 8 m
 
 
 @pytest.mark.parametrize("heading", [0.0, 0.7])
@@ -246,27 +270,6 @@ def test_renders_synthetic_scenarios(tmp_path):
         ep = load_episodes(path)[0][0]
         with FpvRenderer(ep.scenario.lanelet_network, seed=2) as r:
             _check_frame(r.render(scene_from_state(ep, ep.initial)))
-
-
-def test_render_fpv_caches_renderer_per_network(roads):
-    ep, _ = roads[0.0]
-    scene = scene_from_state(ep, ep.initial)
-    img = fpv.render_fpv(scene)
-    assert fpv.renderer_for(scene.lanelet_network, scene.seed) is fpv.renderer_for(
-        scene.lanelet_network, scene.seed
-    )
-    assert fpv.render_fpv(scene).tobytes() == img.tobytes()
-
-
-def test_encode_png_round_trip(roads):
-    ep, r = roads[0.0]
-    img = r.render(scene_from_state(ep, ep.initial))
-    data = encode_png(img)
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    back = cv2.cvtColor(
-        cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
-    )
-    assert np.array_equal(back, img)
 
 
 def test_culling_drops_nothing_visible():

@@ -187,9 +187,9 @@ class FrenetStylePlanner:
                 ego_width=veh.width,
                 pedestrians=not _is_motorway(episode),
             )
-            polys = [ll.polygon.shapely_object for ll in episode.scenario.lanelet_network.lanelets]
-            self._road = shapely.union_all(polys) if polys else shapely.Polygon()
-            shapely.prepare(self._road)
+            from stylevla.scenarios.road import road_union
+
+            self._road = road_union(episode.scenario.lanelet_network)  # prepared, shared
 
     # ------------------------------------------------------------------ frames
     def _crop_reference(self, state: EgoState) -> tuple[np.ndarray, int]:

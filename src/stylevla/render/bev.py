@@ -1,26 +1,25 @@
 """Bird's-eye-view (BEV) renderer: ego-centred, heading-up, 30 m radius, 448 × 448 RGB.
 
 Design: the map is the expensive, unchanging part, so ``BevRenderer`` turns a lanelet network
-once into flat numpy batches in world coordinates (lanelet polygons, lane-marking polylines with
-the dashes already cut, direction chevrons, stop lines, traffic-light bars), each element with a
-bounding box. A frame is then one 2 × 3 affine transform (world → fixed-point pixels, ego at the
-centre, heading up) of the batches' elements whose boxes meet the view, and OpenCV fill/polyline
-calls (``LINE_AA``, 4 fractional bits) on a preset background; obstacles, goal, trail and ego come
-from the ``RenderScene`` and are transformed with the same matrix. It carries what
+once into flat numpy batches in world coordinates (lanelet polygons, the lane-marking strokes of
+``render.markings`` widened to parallel hairlines, direction chevrons, stop lines, traffic-light
+bars), each element with a bounding box. A frame is then one 2 × 3 affine transform (world →
+fixed-point pixels, ego at the centre, heading up) of the batches' elements whose boxes meet the
+view, and OpenCV fill/polyline calls (``LINE_AA``, 4 fractional bits) on a preset background;
+obstacles, goal, trail and ego come from the ``RenderScene`` and are transformed with the same
+matrix. It carries what
 commonroad-io's ``MPRenderer`` view carries; ``render_bev_mprenderer`` is that reference (and the
-benchmark baseline), rotated heading-up with ``cv2.warpAffine``. Unknown line markings default
-to solid outer edges, dashed lines between same-direction neighbours, solid between opposite
-ones and none inside junctions. ``encode_png`` is a minimal single-threaded PNG writer (zlib
-level 1, no row filter): deflate, not drawing, is most of a native frame's cost.
+benchmark baseline), rotated heading-up with ``cv2.warpAffine``. Which bounds are marked, how
+(unknown markings included) and where the dashes lie is ``render.markings``'s, shared with the FPV;
+only the widths are the BEV's: wider than paint (0.25 m, 2 px; broad and stop lines 0.5 m), so a
+line stays visible at 7.5 px/m.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-import struct
 import threading
-import zlib
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -28,8 +27,20 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import shapely
-from commonroad.scenario.lanelet import Lanelet, LaneletNetwork, LaneletType, LineMarking
+from commonroad.scenario.lanelet import LaneletNetwork
 
+from stylevla.render.markings import (
+    BROAD,
+    LINE,
+    STOP,
+    arc_length,
+    junction_lanelets,
+    map_strokes,
+    offset_polyline,
+    point_at,
+    simplify_polyline,
+    stop_line,
+)
 from stylevla.render.scene import RenderScene
 from stylevla.scenarios.load import PLANNER_DT, ObstacleTable
 
@@ -46,7 +57,6 @@ __all__ = [
     "TRAFFIC_LIGHT_COLORS",
     "TRAIL_COLOR",
     "BevRenderer",
-    "encode_png",
     "obstacle_class",
     "render_bev",
     "render_bev_mprenderer",
@@ -107,12 +117,11 @@ _TYPE_CLASS = {
     "pedestrian": "pedestrian",
 }
 
-#: Marking geometry (metres): line width, dash and gap length, double-line offset, stop-line width.
+#: Drawn width (metres) of each marking stroke kind (``render.markings``): lane lines, broad lines
+#: and stop lines (the marking geometry itself, dashes and double lines, is ``render.markings``'s).
 LINE_WIDTH_M = 0.25
-DASH_M = 3.0
-GAP_M = 5.0
-DOUBLE_OFFSET_M = 0.2
 STOP_LINE_WIDTH_M = 0.5
+STROKE_WIDTH_M = {LINE: LINE_WIDTH_M, BROAD: 2.0 * LINE_WIDTH_M, STOP: STOP_LINE_WIDTH_M}
 #: Direction chevrons: spacing along a lane, length and half width.
 ARROW_SPACING_M = 12.0
 ARROW_LENGTH_M = 1.2
@@ -213,53 +222,9 @@ class _Batch:
         return [p[i:j] for i, j in itertools.pairwise(o)]  # 4× faster than np.split
 
 
-#: Polylines are simplified to this tolerance (m) once: fewer vertices, fewer AA joints.
-SIMPLIFY_M = 0.02
-
-
-def _simplify(poly: np.ndarray) -> np.ndarray:
-    """``poly`` without vertices that move it less than ``SIMPLIFY_M`` (ends kept)."""
-    if len(poly) <= 2:
-        return poly
-    line = shapely.simplify(shapely.LineString(poly), SIMPLIFY_M, preserve_topology=False)
-    out = np.asarray(line.coords, dtype=float)
-    return out if len(out) >= 2 else poly[[0, -1]]
-
-
-def _arclength(poly: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poly, axis=0).T))])
-
-
-def _at(poly: np.ndarray, s: np.ndarray, sv: float) -> np.ndarray:
-    return np.array([np.interp(sv, s, poly[:, 0]), np.interp(sv, s, poly[:, 1])])
-
-
-def _offset(poly: np.ndarray, d: float) -> np.ndarray:
-    """``poly`` shifted ``d`` metres to its left (per-vertex averaged normals)."""
-    seg = np.diff(poly, axis=0)
-    seg /= np.maximum(np.hypot(*seg.T), 1e-9)[:, None]
-    tang = np.vstack([seg[:1], seg[:-1] + seg[1:], seg[-1:]])
-    tang /= np.maximum(np.hypot(*tang.T), 1e-9)[:, None]
-    return poly + d * np.column_stack([-tang[:, 1], tang[:, 0]])
-
-
-def _dashes(poly: np.ndarray, dash: float = DASH_M, gap: float = GAP_M) -> list[np.ndarray]:
-    """Pieces of ``poly`` of length ``dash`` every ``dash + gap`` metres (interior vertices kept)."""
-    s = _arclength(poly)
-    total = s[-1]
-    out = []
-    for a in np.arange(0.0, total, dash + gap):
-        b = min(a + dash, total)
-        if b - a < 0.2:
-            continue
-        inner = (s > a) & (s < b)
-        out.append(np.vstack([_at(poly, s, a), poly[inner], _at(poly, s, b)]))
-    return out
-
-
 def _chevrons(centre: np.ndarray) -> list[np.ndarray]:
     """Direction chevrons ``<tip>`` along a lane centre, pointing in the driving direction."""
-    s = _arclength(centre)
+    s = arc_length(centre)
     total = s[-1]
     if total < 2.0 * ARROW_LENGTH_M:
         return []
@@ -269,95 +234,13 @@ def _chevrons(centre: np.ndarray) -> list[np.ndarray]:
         positions = np.arange(0.5 * ARROW_SPACING_M, total - ARROW_LENGTH_M, ARROW_SPACING_M)
     out = []
     for p in positions:
-        tip = _at(centre, s, p + 0.5 * ARROW_LENGTH_M)
-        back = _at(centre, s, p - 0.5 * ARROW_LENGTH_M)
+        tip = point_at(centre, s, p + 0.5 * ARROW_LENGTH_M)
+        back = point_at(centre, s, p - 0.5 * ARROW_LENGTH_M)
         d = tip - back
         d /= max(float(np.hypot(*d)), 1e-9)
         n = np.array([-d[1], d[0]]) * ARROW_HALF_WIDTH_M
         out.append(np.array([back + n, tip, back - n]))
     return out
-
-
-def _neighbour(net: LaneletNetwork, lanelet_id: int | None) -> Lanelet | None:
-    return None if lanelet_id is None else net.find_lanelet_by_id(lanelet_id)
-
-
-def _junction_lanelets(net: LaneletNetwork) -> set[int]:
-    """Lanelets inside intersections (their unknown markings default to none)."""
-    ids = {
-        lan.lanelet_id
-        for lan in net.lanelets
-        if lan.lanelet_type and LaneletType.INTERSECTION in lan.lanelet_type
-    }
-    for inter in net.intersections:
-        for inc in inter.incomings:
-            for attr in ("successors_right", "successors_straight", "successors_left"):
-                ids.update(getattr(inc, attr, None) or ())
-    return ids
-
-
-def _boundary_markings(
-    net: LaneletNetwork, lan: Lanelet, junction: set[int]
-) -> list[tuple[np.ndarray, LineMarking]]:
-    """The boundaries this lanelet draws, each once per network, with a resolved marking.
-
-    A boundary shared with a same-direction neighbour is drawn by the lanelet on whose left it
-    lies; one shared with an opposite-direction neighbour by the lanelet with the smaller id.
-    ``UNKNOWN`` takes the neighbour's marking of the shared line, else a default: outer edges
-    solid, same-direction neighbours dashed, opposite-direction neighbours solid, inside
-    junctions none.
-    """
-    out = []
-    for side in ("left", "right"):
-        nb = _neighbour(net, getattr(lan, f"adj_{side}"))
-        same = bool(getattr(lan, f"adj_{side}_same_direction")) if nb is not None else None
-        if nb is not None:
-            if same and side == "right":
-                continue
-            if not same and nb.lanelet_id < lan.lanelet_id:
-                continue
-        own = getattr(lan, f"line_marking_{side}_vertices")
-        marking = own if own is not None else LineMarking.UNKNOWN
-        if marking == LineMarking.UNKNOWN and nb is not None:
-            # same direction: my left is its right; opposite: my side is its same side
-            other = (
-                nb.line_marking_right_vertices
-                if same
-                else getattr(nb, f"line_marking_{side}_vertices")
-            )
-            marking = other if other is not None else LineMarking.UNKNOWN
-        if marking == LineMarking.UNKNOWN:
-            if lan.lanelet_id in junction:
-                marking = LineMarking.NO_MARKING
-            elif nb is None:
-                marking = LineMarking.SOLID
-            else:
-                marking = LineMarking.DASHED if same else LineMarking.SOLID
-        poly = _simplify(np.asarray(getattr(lan, f"{side}_vertices"), dtype=float)[:, :2])
-        out.append((poly, marking))
-    return out
-
-
-def _marking_lines(poly: np.ndarray, marking: LineMarking) -> list[tuple[np.ndarray, bool, bool]]:
-    """(polyline, dashed, broad) strokes of one boundary. Doubles: the first word is the left line."""
-    m = marking
-    if m in (LineMarking.NO_MARKING, LineMarking.UNKNOWN):
-        return []
-    doubles = {
-        LineMarking.SOLID_SOLID: (False, False),
-        LineMarking.DASHED_DASHED: (True, True),
-        LineMarking.SOLID_DASHED: (False, True),
-        LineMarking.DASHED_SOLID: (True, False),
-    }
-    if m in doubles:
-        left, right = doubles[m]
-        return [
-            (_offset(poly, DOUBLE_OFFSET_M), left, False),
-            (_offset(poly, -DOUBLE_OFFSET_M), right, False),
-        ]
-    dashed = m in (LineMarking.DASHED, LineMarking.BROAD_DASHED)
-    broad = m in (LineMarking.BROAD_DASHED, LineMarking.BROAD_SOLID)
-    return [(poly, dashed, broad)]
 
 
 class BevRenderer:
@@ -393,31 +276,26 @@ class BevRenderer:
 
     # -- map preparation ------------------------------------------------------------------------
     def _build(self, net: LaneletNetwork) -> None:
-        junction = _junction_lanelets(net)
-        road, arrows, stops = [], [], []
-        strokes: list[np.ndarray] = []
+        junction = junction_lanelets(net)
+        road, arrows = [], []
         light_bars: list[tuple[int, np.ndarray]] = []
         for lan in net.lanelets:
-            left = _simplify(np.asarray(lan.left_vertices, dtype=float)[:, :2])
-            right = _simplify(np.asarray(lan.right_vertices, dtype=float)[:, :2])
+            left = simplify_polyline(np.asarray(lan.left_vertices, dtype=float)[:, :2])
+            right = simplify_polyline(np.asarray(lan.right_vertices, dtype=float)[:, :2])
             road.append(np.vstack([left, right[::-1]]))
             if lan.lanelet_id not in junction:  # junction lanelets overlap: chevrons would clutter
                 arrows += _chevrons(np.asarray(lan.center_vertices, dtype=float)[:, :2])
-            for poly, marking in _boundary_markings(net, lan, junction):
-                if len(poly) < 2:
-                    continue
-                for line, dashed, broad in _marking_lines(poly, marking):
-                    pieces = _dashes(line) if dashed else [line]
-                    strokes += self._hairlines(pieces, LINE_WIDTH_M * (2.0 if broad else 1.0))
-            end = np.array([left[-1], right[-1]])
-            sl = lan.stop_line
-            if sl is not None:
-                if sl.start is not None and sl.end is not None:
-                    end = np.array([np.asarray(sl.start)[:2], np.asarray(sl.end)[:2]], dtype=float)
-                if sl.line_marking != LineMarking.NO_MARKING:
-                    stops.append(end)
             for tl_id in lan.traffic_lights or ():
-                light_bars.append((int(tl_id), end))
+                light_bars.append((int(tl_id), stop_line(lan)))
+        # the marking strokes this renderer paints (``render.markings``, shared with the FPV)
+        self.strokes = map_strokes(net)
+        strokes: list[np.ndarray] = []
+        stops: list[np.ndarray] = []
+        for stroke in self.strokes:
+            if stroke.kind == STOP:  # drawn with OpenCV's thickness: a short straight segment
+                stops.append(stroke.line)
+            else:
+                strokes += self._hairlines([stroke.line], STROKE_WIDTH_M[stroke.kind])
         self._road = _Batch.of(road)
         self._arrows = _Batch.of(arrows)
         self._stops = _Batch.of(stops)
@@ -443,7 +321,7 @@ class BevRenderer:
         if n == 1:
             return list(pieces)
         offsets = (np.arange(n) - 0.5 * (n - 1)) / self.scale
-        return [_offset(p, d) for p in pieces for d in offsets]
+        return [offset_polyline(p, d) for p in pieces for d in offsets]
 
     # -- per frame --------------------------------------------------------------------------------
     def affine(self, scene: RenderScene) -> np.ndarray:
@@ -818,46 +696,4 @@ def render_bev_mprenderer(
         (size, size),
         flags=cv2.INTER_LINEAR,
         borderValue=(255, 255, 255),
-    )
-
-
-def _png_chunk(tag: bytes, data: bytes) -> bytes:
-    return (
-        struct.pack(">I", len(data))
-        + tag
-        + data
-        + struct.pack(">I", zlib.crc32(data, zlib.crc32(tag)))
-    )
-
-
-def _deflate(data: np.ndarray) -> bytes:
-    """zlib stream at level 1 with memLevel 6: its smaller hash table stays in cache, ~20 %
-    faster than the default memLevel 8 on 448² renders for the same size (measured 5..9)."""
-    z = zlib.compressobj(1, zlib.DEFLATED, 15, 6)
-    return z.compress(data) + z.flush()
-
-
-def encode_png(img: np.ndarray) -> bytes:
-    """PNG bytes of an (H, W, 3) uint8 RGB image, written for speed (lossless).
-
-    A minimal writer (IHDR, one IDAT, IEND) with no row filter and zlib level 1: on these
-    flat-coloured renders it is ~20 % faster than ``cv2.imencode`` at its fastest settings (no
-    RGB→BGR swap, no libpng overhead) and 3× faster than its default adaptive filtering, for
-    files about 5 % larger. Deflate is ~70 % of a native BEV frame's cost.
-    """
-    img = np.asarray(img)
-    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {img.dtype} {img.shape}")
-    h, w, _ = img.shape
-    rows = np.empty((h, 3 * w + 1), dtype=np.uint8)
-    rows[:, 0] = 0  # filter type "none" on every row
-    rows[:, 1:] = img.reshape(h, 3 * w)
-    header = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)  # 8 bit, truecolour, no interlace
-    return b"".join(
-        (
-            b"\x89PNG\r\n\x1a\n",
-            _png_chunk(b"IHDR", header),
-            _png_chunk(b"IDAT", _deflate(rows)),
-            _png_chunk(b"IEND", b""),
-        )
     )

@@ -3,9 +3,10 @@
 Design: one headless OpenGL context per process (moderngl on EGL; Mesa llvmpipe on CPU-only
 machines) renders into an offscreen framebuffer that is read back into numpy. Everything that
 depends only on the lanelet network is built once per network into vertex buffers: the road surface
-(each lanelet's left/right bounds as a triangle strip), lane markings (thin quads, solid or dashed
-after ``line_marking_*``; unknown: outer edges solid, shared bounds dashed, junctions unmarked) and
-procedural trees 4-18 m off the road (``place_trees``, deterministic per ``scene.seed``). These
+(each lanelet's left/right bounds as a triangle strip), lane markings (the strokes of
+``render.markings``, shared with the BEV, each as a strip of paint width: lines 0.12 m, broad lines
+0.25 m, stop lines 0.5 m) and procedural trees 4-18 m off the road union
+(``scenarios.road.road_union``; ``place_trees``, deterministic per ``scene.seed``). These
 buffers are sorted into 50 m tiles, and a frame draws only the tiles that meet the camera's 150 m
 view wedge, so km-long maps (A9, US101) cost what a small one does. The ground is a grass grid that
 follows the camera, the sky a gradient quad. Per frame only the obstacles' instance rows (position,
@@ -15,7 +16,7 @@ depth test, so they never z-fight; 3D objects are depth-tested on top. Lighting 
 sun) and distance haze are per vertex, so fragments only pass a colour through (fragment work
 dominates on llvmpipe); the haze completes at the far plane, which hides the culling. The world is
 flat (z = 0). ``project_points`` is the same camera model, for tests and other modules. PNG encoding
-costs more than rendering and is left to the caller's workers (``encode_png``).
+costs more than rendering and is left to the caller's workers (``render.png.encode_png``).
 
 Camera (nuScenes CAM_FRONT-like; ``CameraConfig``): 1.5 m ahead of the vehicle centre, 1.6 m above
 the ground, 70° horizontal field of view (43° vertical), 5° downward tilt, 800 x 450 pixels, square
@@ -31,13 +32,14 @@ import os
 from collections import OrderedDict
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import shapely
 from commonroad.scenario.lanelet import LaneletNetwork
 
+from stylevla.render.markings import BROAD, LINE, STOP, Stroke, map_strokes
 from stylevla.render.scene import RenderScene
 from stylevla.scenarios.load import EgoState
+from stylevla.scenarios.road import road_union
 
 __all__ = [
     "FPV_HEIGHT",
@@ -47,12 +49,9 @@ __all__ = [
     "OBSTACLE_CLASSES",
     "CameraConfig",
     "FpvRenderer",
-    "encode_png",
+    "marking_triangles",
     "place_trees",
     "project_points",
-    "render_fpv",
-    "renderer_for",
-    "road_union",
 ]
 
 FPV_WIDTH = 800
@@ -107,10 +106,8 @@ FOG_START = 0.55
 
 ROAD_Z = 0.01  # road surface above the ground plane [m]
 MARKING_Z = 0.015  # markings above the road [m]
-MARKING_WIDTH = 0.12
-BROAD_WIDTH = 0.25
-DASH_LENGTH = 3.0
-DASH_GAP = 6.0
+#: Paint width [m] of each marking stroke kind (``render.markings``): lane line, broad line, stop.
+STROKE_WIDTH_M = {LINE: 0.12, BROAD: 0.25, STOP: 0.5}
 TILE = 50.0  # culling tile size [m]
 GROUND_CELL = 8.0  # colour-variation grid of the grass [m]
 MAX_SEGMENT = 8.0  # road/marking pieces are at most this long, so tiles cull them well [m]
@@ -206,25 +203,6 @@ def _view_proj(ego: EgoState, camera: CameraConfig, origin: np.ndarray) -> np.nd
 # ------------------------------------------------------------------------------------------------
 
 
-def _lanelet_polygon(lanelet) -> shapely.Geometry:
-    """The area between a lanelet's bounds (only its polygonal parts if the outline is invalid)."""
-    left, right = np.asarray(lanelet.left_vertices), np.asarray(lanelet.right_vertices)
-    if len(left) < 2 or len(right) < 2:
-        return shapely.Polygon()
-    geom = shapely.make_valid(shapely.Polygon(np.vstack([left, right[::-1]])))
-    parts = [g for g in shapely.get_parts(geom) if g.geom_type in ("Polygon", "MultiPolygon")]
-    return shapely.union_all(parts) if parts else shapely.Polygon()
-
-
-def road_union(lanelet_network: LaneletNetwork) -> shapely.Geometry:
-    """Union of all lanelet polygons: the road surface trees must stay off."""
-    polys = [_lanelet_polygon(la) for la in lanelet_network.lanelets]
-    polys = [p for p in polys if not p.is_empty]
-    if not polys:
-        return shapely.Polygon()
-    return shapely.unary_union(polys)
-
-
 _TREE_CACHE: OrderedDict[tuple, tuple[LaneletNetwork, np.ndarray]] = OrderedDict()
 _TREE_CACHE_SIZE = 8
 
@@ -239,8 +217,8 @@ def place_trees(
 ) -> np.ndarray:
     """Procedural trees beside the road: (N, 3) rows ``x, y, height`` in scenario coordinates.
 
-    Trunks stand ``min_dist``..``max_dist`` m from the nearest road edge (distance to the union of
-    lanelet polygons, so never on any road surface), at least ``min_spacing`` m apart, about
+    Trunks stand ``min_dist``..``max_dist`` m from the nearest road edge (distance to
+    ``road_union``, so never on any road surface), at least ``min_spacing`` m apart, about
     ``density`` trees per metre of road edge (both sides of a road count). Heights are 4-11 m; a
     crown's radius is at most 0.3 x height < 4 m, so no crown overhangs the road. Deterministic in
     (network, seed, parameters) and cached per network.
@@ -375,109 +353,27 @@ def _resample_n(poly: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([np.interp(g, s, poly[:, 0]), np.interp(g, s, poly[:, 1])])
 
 
-def _intersection_lanelets(network: LaneletNetwork) -> set[int]:
-    """Lanelets inside junctions (successors of incomings): no default markings there."""
-    out: set[int] = set()
-    for inter in getattr(network, "intersections", None) or []:
-        for inc in inter.incomings:
-            for attr in ("successors_left", "successors_right", "successors_straight"):
-                out.update(int(i) for i in (getattr(inc, attr, None) or ()))
-    return out
-
-
-def _marking_value(marking) -> str:
-    return getattr(marking, "value", str(marking)) if marking is not None else "unknown"
-
-
-#: marking value -> list of (lateral offset [m], dashed, width [m])
-_MARKING_STYLES: dict[str, list[tuple[float, bool, float]]] = {
-    "solid": [(0.0, False, MARKING_WIDTH)],
-    "dashed": [(0.0, True, MARKING_WIDTH)],
-    "broad_solid": [(0.0, False, BROAD_WIDTH)],
-    "broad_dashed": [(0.0, True, BROAD_WIDTH)],
-    "solid_solid": [(-0.12, False, MARKING_WIDTH), (0.12, False, MARKING_WIDTH)],
-    "dashed_dashed": [(-0.12, True, MARKING_WIDTH), (0.12, True, MARKING_WIDTH)],
-    "solid_dashed": [(-0.12, False, MARKING_WIDTH), (0.12, True, MARKING_WIDTH)],
-    "dashed_solid": [(-0.12, True, MARKING_WIDTH), (0.12, False, MARKING_WIDTH)],
-    "curb": [(0.0, False, MARKING_WIDTH)],
-    "lowered_curb": [(0.0, False, MARKING_WIDTH)],
-    "no_marking": [],
-}
-
-
-def _marking_lines(network: LaneletNetwork) -> list[tuple[np.ndarray, str]]:
-    """Every lanelet bound once, with its marking; unknown markings get a default.
-
-    Default: an outer edge (no adjacent lanelet) is solid, a bound shared with a neighbour dashed,
-    bounds inside junctions unmarked. A bound shared by two adjacent lanelets is drawn by the one
-    with the smaller id; a known marking of either side wins over the default.
-    """
-    by_id = {la.lanelet_id: la for la in network.lanelets}
-    junction = _intersection_lanelets(network)
-    lines = []
-    for la in network.lanelets:
-        for side in ("left", "right"):
-            nid = la.adj_left if side == "left" else la.adj_right
-            same = la.adj_left_same_direction if side == "left" else la.adj_right_same_direction
-            nb = by_id.get(nid) if nid is not None else None
-            nb_side = None
-            if nb is not None:
-                nb_side = ("right" if side == "left" else "left") if same else side
-                back = nb.adj_right if nb_side == "right" else nb.adj_left
-                if back != la.lanelet_id:
-                    nb, nb_side = None, None
-            if nb is not None and nb.lanelet_id < la.lanelet_id:
-                continue
-            value = _marking_value(getattr(la, f"line_marking_{side}_vertices", None))
-            if value == "unknown" and nb is not None:
-                value = _marking_value(getattr(nb, f"line_marking_{nb_side}_vertices", None))
-            if value == "unknown" or value not in _MARKING_STYLES:
-                if la.lanelet_id in junction:
-                    value = "no_marking"
-                else:
-                    value = "dashed" if nb is not None else "solid"
-            pts = np.asarray(la.left_vertices if side == "left" else la.right_vertices, float)
-            if len(pts) >= 2 and _MARKING_STYLES[value]:
-                lines.append((pts, value))
-    return lines
-
-
 def _polyline_normals(p: np.ndarray) -> np.ndarray:
     d = np.gradient(p, axis=0)
     n = np.column_stack([-d[:, 1], d[:, 0]])
     return n / np.maximum(np.hypot(n[:, 0], n[:, 1]), 1e-9)[:, None]
 
 
-def _marking_triangles(network: LaneletNetwork) -> np.ndarray:
-    """(T, 3, 2) triangles of all lane markings."""
+def marking_triangles(strokes: list[Stroke]) -> np.ndarray:
+    """(T, 3, 2) world triangles of marking strokes: each a strip of its kind's paint width."""
     tris = []
-    for pts, value in _marking_lines(network):
-        seg = np.hypot(*np.diff(pts, axis=0).T)
-        keep = np.concatenate([[True], seg > 1e-6])
+    for stroke in strokes:
+        pts = np.asarray(stroke.line, dtype=float)
+        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
         pts = pts[keep]
         if len(pts) < 2:
             continue
-        for offset, dashed, width in _MARKING_STYLES[value]:
-            line = pts + offset * _polyline_normals(pts) if offset else pts
-            if dashed:
-                s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
-                s0 = np.arange(0.5 * DASH_GAP, s[-1] - 0.5, DASH_LENGTH + DASH_GAP)
-                if len(s0) == 0:
-                    continue
-                s1 = np.minimum(s0 + DASH_LENGTH, s[-1])
-                p0 = np.column_stack([np.interp(s0, s, line[:, 0]), np.interp(s0, s, line[:, 1])])
-                p1 = np.column_stack([np.interp(s1, s, line[:, 0]), np.interp(s1, s, line[:, 1])])
-                d = p1 - p0
-                n = np.column_stack([-d[:, 1], d[:, 0]])
-                n = n / np.maximum(np.hypot(n[:, 0], n[:, 1]), 1e-9)[:, None] * (0.5 * width)
-                a, b, c, e = p0 - n, p1 - n, p1 + n, p0 + n
-            else:
-                line = _densify(line, MAX_SEGMENT)
-                n = _polyline_normals(line) * (0.5 * width)
-                lo, hi = line - n, line + n
-                a, b, c, e = lo[:-1], lo[1:], hi[1:], hi[:-1]
-            tris.append(np.stack([a, b, c], axis=1))
-            tris.append(np.stack([a, c, e], axis=1))
+        line = _densify(pts, MAX_SEGMENT)
+        n = _polyline_normals(line) * (0.5 * STROKE_WIDTH_M[stroke.kind])
+        lo, hi = line - n, line + n
+        a, b, c, e = lo[:-1], lo[1:], hi[1:], hi[:-1]
+        tris.append(np.stack([a, b, c], axis=1))
+        tris.append(np.stack([a, c, e], axis=1))
     return np.concatenate(tris) if tris else np.zeros((0, 3, 2))
 
 
@@ -906,7 +802,9 @@ class FpvRenderer:
         self._prog_inst, self._prog_sky = progs["instance"], progs["sky"]
 
         road = _road_triangles(lanelet_network)
-        marks = _marking_triangles(lanelet_network)
+        # the marking strokes this renderer paints (``render.markings``, shared with the BEV)
+        self.strokes = map_strokes(lanelet_network)
+        marks = marking_triangles(self.strokes)
         self.trees = place_trees(lanelet_network, self.seed)
         pts = [t.reshape(-1, 2) for t in (road, marks) if len(t)]
         allp = np.vstack(pts) if pts else np.zeros((1, 2))
@@ -1141,47 +1039,3 @@ class FpvRenderer:
 
     def __exit__(self, *exc) -> None:
         self.release()
-
-
-_RENDERERS: OrderedDict[tuple, FpvRenderer] = OrderedDict()
-_RENDERER_CACHE_SIZE = 2
-
-
-def renderer_for(
-    lanelet_network: LaneletNetwork,
-    seed: int,
-    camera: CameraConfig = DEFAULT_CAMERA,
-) -> FpvRenderer:
-    """A cached renderer for (network, seed, camera): workers render many frames of one scenario.
-
-    Keeps the two most recent; an evicted renderer is released, so callers should not hold on to
-    the returned object across scenarios.
-    """
-    key = (id(lanelet_network), int(seed), camera, os.getpid())
-    r = _RENDERERS.get(key)
-    if r is not None and r.lanelet_network is lanelet_network and not r._released:
-        _RENDERERS.move_to_end(key)
-        return r
-    r = FpvRenderer(lanelet_network, seed, camera)
-    _RENDERERS[key] = r
-    while len(_RENDERERS) > _RENDERER_CACHE_SIZE:
-        _, old = _RENDERERS.popitem(last=False)
-        if old.ctx is _CTX:
-            old.release()
-    return r
-
-
-def render_fpv(scene: RenderScene, camera: CameraConfig = DEFAULT_CAMERA) -> np.ndarray:
-    """Render ``scene`` with a renderer cached per lanelet network."""
-    return renderer_for(scene.lanelet_network, scene.seed, camera).render(scene)
-
-
-def encode_png(img: np.ndarray, compression: int = 1) -> bytes:
-    """PNG bytes of an RGB uint8 image (cv2, low compression: ~3x faster than the default level)."""
-    ok, buf = cv2.imencode(
-        ".png", cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR),
-        [cv2.IMWRITE_PNG_COMPRESSION, int(compression)],
-    )  # fmt: skip
-    if not ok:
-        raise RuntimeError("PNG encoding failed")
-    return buf.tobytes()

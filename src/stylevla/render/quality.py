@@ -5,10 +5,10 @@ Design: two cheap checks run on every frame before it is written.
   it costs microseconds: a black frame (rendering failure, camera not streaming yet), a blank one
   (a single colour: empty viewport) or a nearly uniform one (tiny spread or a handful of colours:
   e.g. sky over a void when a map failed to load).
-- ``ego_off_road`` looks at the scene: whether the ego centre lies outside the union of the
-  lanelet polygons, which catches map-conversion and spawn errors (coordinate misalignment). The
-  union is built once per lanelet network (``RoadSurface.for_network``) and prepared, so a test
-  is a point-in-polygon query.
+- ``ego_off_road`` looks at the scene: whether the ego centre lies outside the road union
+  (``scenarios.road.road_union``, the one union of lanelet polygons every module uses), which
+  catches map-conversion and spawn errors (coordinate misalignment). The union is built once per
+  lanelet network and prepared, so a test is a point-in-polygon query.
 ``check_frame`` combines both and returns the first reason found, or ``None`` for a good frame.
 """
 
@@ -22,6 +22,7 @@ import shapely
 from commonroad.scenario.lanelet import LaneletNetwork
 
 from stylevla.render.scene import RenderScene
+from stylevla.scenarios.road import road_union
 
 #: Reasons returned by ``check_frame`` (and ``frame_problem`` for the first three).
 REASONS = ("black", "blank", "nearly uniform", "off_road")
@@ -88,25 +89,17 @@ def frame_problem(img: np.ndarray) -> str | None:
 
 
 class RoadSurface:
-    """The drivable surface of a lanelet network: the union of its lanelet polygons, prepared.
+    """The drivable surface of a lanelet network (``road_union``), with point queries.
 
-    Build it with ``RoadSurface.for_network`` to reuse one instance per network (the union of a
-    large map takes tens of milliseconds; a query takes microseconds).
+    ``RoadSurface.for_network`` reuses one instance per network; the union itself is built once
+    per network by ``road_union`` (tens of milliseconds on a large map; a query takes microseconds).
     """
 
     _cache: ClassVar[OrderedDict[int, tuple[LaneletNetwork, RoadSurface]]] = OrderedDict()
     _cache_size: ClassVar[int] = 16
 
     def __init__(self, lanelet_network: LaneletNetwork) -> None:
-        polys = []
-        for lanelet in lanelet_network.lanelets:
-            p = shapely.Polygon(lanelet.polygon.vertices)
-            if not p.is_valid:
-                p = shapely.make_valid(p)
-            polys.append(p)
-        geom = shapely.unary_union(polys) if polys else shapely.Polygon()
-        self.geometry: shapely.Geometry = geom
-        shapely.prepare(self.geometry)
+        self.geometry: shapely.Geometry = road_union(lanelet_network)
 
     @classmethod
     def for_network(cls, lanelet_network: LaneletNetwork) -> RoadSurface:

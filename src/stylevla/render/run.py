@@ -86,7 +86,7 @@ def _renderers(episode, config: RenderConfig) -> dict[str, Callable]:
 def render_shard(key: str, file: str, data_dir: str, config: RenderConfig) -> ShardOutcome:
     """Render one shard's instances (runs in a worker); never raises."""
     from stylevla.dataset.store import DatasetStore, atomic_write_bytes
-    from stylevla.render.bev import encode_png
+    from stylevla.render.png import encode_png
     from stylevla.render.quality import check_frame
     from stylevla.render.scene import scene_for_instance
     from stylevla.scenarios.load import load_episodes
