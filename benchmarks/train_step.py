@@ -15,9 +15,9 @@ import time
 from pathlib import Path
 
 from stylevla.dataset.build import BuildConfig, build_dataset
+from stylevla.experiments.runs import main_train
 from stylevla.export.llava import export_dataset
 from stylevla.render.run import RenderConfig, render_dataset
-from stylevla.experiments.runs import main_train
 
 
 def main() -> None:
