@@ -223,6 +223,24 @@ def test_non_finite(bad):
     _fails('{"states": [[1, 2, 3, 4, ' + bad + "]]}", "non_finite", None)
 
 
+@pytest.mark.parametrize("bad", ["NaN", "Infinity", "-Infinity", "1e308", "-1e308", "1e999"])
+@pytest.mark.parametrize("with_time", [True, False])
+def test_one_state_answer_with_a_non_finite_value_is_non_finite(bad, with_time):
+    """Finiteness is checked before the length: a one-state answer holding NaN, Infinity or a
+    value whose square overflows is ``non_finite``, not ``wrong_length``."""
+    row = "[1, 2, 3, 4, " + bad + "]"
+    if with_time:
+        row = "[0.5, 1, 2, 3, 4, " + bad + "]"
+    r = _fails('{"states": [' + row + "]}", "non_finite", 3.0)
+    assert "finite" in r.detail
+    obj = '{"states": [{"t": 0.5, "x": ' + bad + ', "y": 0, "v": 1, "a": 0, "heading": 0}]}'
+    _fails(obj, "non_finite", 3.0)
+
+
+def test_a_huge_time_is_non_finite():
+    _fails("[[1e308, 1, 2, 3, 4, 5]]", "non_finite", None)
+
+
 def test_non_finite_time():
     _fails("[[NaN, 1, 2, 3, 4, 5]]", "non_finite", None)
 

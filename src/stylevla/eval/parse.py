@@ -7,7 +7,8 @@ code fences and prose around the answer do not matter; (2) decodes each with ``j
 that, with a small tokenising normaliser (single quotes, trailing commas, Python/JS literals,
 unquoted keys, ``nan``/``inf``) — never ``eval``; (3) finds the states in the decoded value
 (key aliases, wrappers, lists of objects, arrays of 5 or 6 columns, column dicts, numbers as
-strings); (4) checks the time grid and the horizon, and finiteness. The first span that holds
+strings); (4) checks finiteness (NaN, Infinity and magnitudes beyond ``MAX_ABS_VALUE``) first, then the
+time grid and the horizon. The first span that holds
 states decides the outcome; every failure is one of ``FAILURES`` and no input raises.
 """
 
@@ -44,6 +45,9 @@ MAX_CANDIDATES = 64
 _MAX_NORMALISED_CHARS = 300_000
 _MAX_SCAN_STEPS = 2_000_000
 _MAX_DEPTH = 6
+#: Largest magnitude of a time or state value: beyond it (e.g. 1e308) squares and sums in the
+#: metrics overflow, so such a value counts as ``non_finite`` like NaN and Infinity.
+MAX_ABS_VALUE = 1e9
 #: Tolerance (as a fraction of dt) for times to lie on the grid.
 _GRID_TOL = 0.02
 
@@ -421,10 +425,22 @@ def _find_states(value: Any, depth: int = 0) -> tuple[np.ndarray, bool]:
 # 4. checks
 
 
+def _check_finite(values: np.ndarray, what: str) -> None:
+    """``_Fail("non_finite")`` if a value is NaN, infinite or beyond ``MAX_ABS_VALUE``."""
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(values) | (np.abs(values) > MAX_ABS_VALUE)
+    if np.any(bad):
+        raise _Fail("non_finite", f"{what} is NaN, infinite or beyond ±{MAX_ABS_VALUE:g}")
+
+
 def _check(
     rows: np.ndarray, with_time: bool, horizon_s: float | None, dt: float
 ) -> tuple[np.ndarray, list[str]]:
-    """(T, 5) states after the time-grid, horizon and finiteness checks, and notes; or ``_Fail``."""
+    """(T, 5) states after the finiteness, time-grid and horizon checks, and notes; or ``_Fail``.
+
+    Finiteness comes first (of the times, then of the states the horizon keeps), so an answer
+    holding NaN is ``non_finite`` whatever its length; a non-finite state behind the horizon of
+    an answer with times is cut away, not counted."""
     notes: list[str] = []
     if len(rows) == 0:
         raise _Fail("wrong_length", "no states")
@@ -433,8 +449,7 @@ def _check(
         n_needed = round(horizon_s / dt)
     if with_time:
         t = rows[:, 0]
-        if not np.all(np.isfinite(t)):
-            raise _Fail("non_finite", "a time is not finite")
+        _check_finite(t, "a time")
         order = np.argsort(t, kind="stable")
         if np.any(order != np.arange(len(t))):
             notes.append("sorted by t")
@@ -443,6 +458,7 @@ def _check(
         if abs(t[0]) <= _GRID_TOL * dt:  # the current state at t = 0 is not a prediction
             rows, t = rows[1:], t[1:]
             notes.append("dropped the t = 0 state")
+        _check_finite(rows[:n_needed, 1:], "a state value")
         k = np.arange(1, len(t) + 1) * dt
         if len(t) == 0 or not np.allclose(t, k, rtol=0.0, atol=_GRID_TOL * dt):
             raise _Fail(
@@ -453,14 +469,14 @@ def _check(
             rows = rows[:n_needed]
             notes.append(f"truncated to the {horizon_s:g} s horizon")
         rows = rows[:, 1:]
+    else:
+        _check_finite(rows, "a state value")
     if n_needed is not None and len(rows) != n_needed:
         raise _Fail(
             "wrong_length", f"{len(rows)} states, the {horizon_s:g} s horizon needs {n_needed}"
         )
     if len(rows) == 0:
         raise _Fail("wrong_length", "no states")
-    if not np.all(np.isfinite(rows)):
-        raise _Fail("non_finite", "a state value is NaN or infinite")
     return rows, notes
 
 
