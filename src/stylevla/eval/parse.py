@@ -7,9 +7,9 @@ code fences and prose around the answer do not matter; (2) decodes each with ``j
 that, with a small tokenising normaliser (single quotes, trailing commas, Python/JS literals,
 unquoted keys, ``nan``/``inf``) — never ``eval``; (3) finds the states in the decoded value
 (key aliases, wrappers, lists of objects, arrays of 5 or 6 columns, column dicts, numbers as
-strings); (4) checks finiteness (NaN, Infinity and magnitudes beyond ``MAX_ABS_VALUE``) first, then the
-time grid and the horizon. The first span that holds
-states decides the outcome; every failure is one of ``FAILURES`` and no input raises.
+strings); (4) checks finiteness first (NaN, Infinity and magnitudes beyond ``MAX_ABS_VALUE``),
+then the time grid and the horizon. The first span that holds states decides the outcome; every
+failure is one of ``FAILURES`` and no input raises.
 """
 
 from __future__ import annotations
