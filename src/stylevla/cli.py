@@ -6,6 +6,7 @@ import os
 import shutil
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 import click
 from rich.console import Console
@@ -47,6 +48,12 @@ def _progress(title: str, fields: str):
         TimeRemainingColumn(),
         console=console,
     )
+
+
+def _fail(message: object, code: int = 2) -> NoReturn:
+    """Print ``error: MESSAGE`` as one plain line on stderr (no markup, no wrapping) and exit."""
+    click.echo(f"error: {' '.join(str(message).split())}", err=True)
+    sys.exit(code)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -508,6 +515,7 @@ def eval_cmd(
     from stylevla.eval.cli_glue import runner_from_options
     from stylevla.eval.evaluate import evaluate_run
     from stylevla.eval.run import run_predictions
+    from stylevla.eval.runners.openai_runner import EndpointError
 
     try:
         runner = runner_from_options(
@@ -554,9 +562,9 @@ def eval_cmd(
                 counterfactual_limit=counterfactual_limit,
                 on_plan=on_plan,
             )
-        except ValueError as exc:
-            err.print(f"[red]error:[/] {exc}")
-            sys.exit(2)
+        except (ValueError, EndpointError) as exc:
+            progress.stop()
+            _fail(exc)
         finally:
             runner.close()
     metrics = evaluate_run(out, export_dir)

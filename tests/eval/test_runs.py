@@ -265,15 +265,16 @@ def test_served_ground_truth_looks_up_the_export(export_dir, samples, tmp_path):
     assert [preds[s.id]["raw"] for s in samples[:2]] == [s.answer for s in samples[:2]]
 
 
-def test_openai_runner_records_unreachable_server_as_error(export_dir, tmp_path):
+def test_openai_runner_writes_no_line_for_an_unreachable_server(export_dir, tmp_path):
+    from stylevla.eval.runners.openai_runner import EndpointError
+
     runner = make_runner(
         "openai:nothing", base_url=f"http://127.0.0.1:{_free_port()}/v1",
         max_retries=1, backoff=0.01, timeout=2.0,
     )  # fmt: skip
-    summary = run_predictions(export_dir, "test", runner, tmp_path / "down", limit=1)
-    assert summary["errors"] == 1
-    (rec,) = load_predictions(tmp_path / "down").values()
-    assert rec["failure"] == "error" and rec["attempts"] == 2 and rec["raw"] is None
+    with pytest.raises(EndpointError, match="cannot connect"):
+        run_predictions(export_dir, "test", runner, tmp_path / "down", limit=1)
+    assert runner.last_attempts() == 2 and load_predictions(tmp_path / "down") == {}
 
 
 # --------------------------------------------------------------------------- local HF model

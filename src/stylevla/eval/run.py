@@ -17,6 +17,10 @@ each queried state is also asked with the other styles' commands; those lines (i
 factual sample so that ``concurrency`` threads ask one state's five questions together.
 ``meta.json`` records the mode, limit and seed, from which the evaluation recomputes the expected
 queries. ``on_plan`` hears how many requests a run will make before the first one is sent.
+An ``EndpointError`` of a runner (the endpoint failed, not the model: 401/403/404, unreachable,
+timeouts) writes no line, so it is never scored and a rerun asks that sample again; a fatal one
+stops the run at once, ``MAX_ENDPOINT_ERRORS_IN_A_ROW`` others in a row stop it too, and a run
+that saw any raises ``EndpointError`` at its end (the answered lines are kept).
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ from stylevla.eval.counterfactual import (
 )
 from stylevla.eval.parse import parse_answer
 from stylevla.eval.runners.base import Runner
+from stylevla.eval.runners.openai_runner import EndpointError
 from stylevla.eval.samples import EvalSample, load_samples
 from stylevla.export.llava import read_export_meta
 
@@ -51,6 +56,8 @@ PREDICTIONS_NAME = "predictions.jsonl"
 META_NAME = "meta.json"
 #: ``failure`` of a line whose runner raised (retried on rerun).
 ERROR = "error"
+#: Endpoint errors (after the runner's own retries) in a row that stop a run.
+MAX_ENDPOINT_ERRORS_IN_A_ROW = 3
 _PACKAGES = ("stylevla", "numpy", "openai", "torch", "transformers", "peft", "fastapi")
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
@@ -152,6 +159,8 @@ def _predict_one(runner: Runner, sample: EvalSample) -> dict[str, Any]:
         raw = runner.predict(sample)
         if not isinstance(raw, str):
             raise TypeError(f"runner returned {type(raw).__name__}, not text")
+    except EndpointError:
+        raise  # the endpoint's failure, not an answer: no line (run_predictions)
     except Exception as exc:
         raw, error = None, f"{type(exc).__name__}: {exc}"[:2000]
     seconds = time.perf_counter() - start
@@ -263,12 +272,25 @@ def run_predictions(
     lock = threading.Lock()
     counts = {"ok": 0, "failed": 0, "errors": 0}
     progress = {"done": 0}
+    endpoint: dict[str, Any] = {"in_a_row": 0, "total": 0, "last": None, "stop": False}
     with open(pred_path, "a", encoding="utf-8") as fh:
 
         def work(sample: EvalSample) -> None:
-            rec = _predict_one(runner, sample)
+            if endpoint["stop"]:
+                return
+            try:
+                rec = _predict_one(runner, sample)
+            except EndpointError as exc:
+                with lock:
+                    endpoint["in_a_row"] += 1
+                    endpoint["total"] += 1
+                    endpoint["last"] = exc
+                    if exc.fatal or endpoint["in_a_row"] >= MAX_ENDPOINT_ERRORS_IN_A_ROW:
+                        endpoint["stop"] = True
+                return
             line = json.dumps(rec, ensure_ascii=False) + "\n"
             with lock:
+                endpoint["in_a_row"] = 0
                 fh.write(line)
                 fh.flush()
                 key = "ok" if rec["ok"] else ("errors" if rec["failure"] == ERROR else "failed")
@@ -285,6 +307,8 @@ def run_predictions(
             with ThreadPoolExecutor(max_workers=concurrency) as pool:
                 for future in [pool.submit(work, s) for s in todo]:
                     future.result()
+    if endpoint["last"] is not None:
+        _stop_on_endpoint_error(meta, meta_path, endpoint, counts, len(todo), pred_path, runner)
     meta["finished"] = _now()
     meta["sessions"][-1]["finished"] = meta["finished"]
     atomic_write_json(meta_path, meta)
@@ -297,6 +321,34 @@ def run_predictions(
         "skipped": len(samples) - len(todo),
         **counts,
     }
+
+
+def _stop_on_endpoint_error(
+    meta: dict[str, Any],
+    meta_path: Path,
+    endpoint: dict[str, Any],
+    counts: dict[str, int],
+    n_todo: int,
+    pred_path: Path,
+    runner: Runner,
+) -> None:
+    """Record in ``meta.json`` why the session ended early and raise ``EndpointError``."""
+    last: EndpointError = endpoint["last"]
+    answered = counts["ok"] + counts["failed"] + counts["errors"]
+    if last.fatal:
+        why = "stopped at once"
+    elif endpoint["stop"]:
+        why = f"stopped after {MAX_ENDPOINT_ERRORS_IN_A_ROW} endpoint errors in a row"
+    else:
+        why = f"{endpoint['total']} sample(s) got no answer"
+    message = _redact(
+        f"{last} — {why}; {answered} of {n_todo} samples answered this session, kept in "
+        f"{pred_path}; the rest were not scored: rerun the same command to ask them",
+        runner.secrets(),
+    )
+    meta["sessions"][-1].update(stopped=_now(), endpoint_error=message)
+    atomic_write_json(meta_path, meta)
+    raise EndpointError(message, fatal=last.fatal, status=last.status) from last
 
 
 def rescore_predictions(

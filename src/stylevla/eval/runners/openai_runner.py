@@ -2,7 +2,11 @@
 
 Design: the ``openai`` client with its own retries off; this runner retries errors worth retrying
 (connection problems, timeouts, 408/409/429/5xx) with exponential backoff and jitter, and fails
-at once on the others (400, 401, 404 ...). A token bucket shared by all threads of one runner
+at once on the others (400, 401, 404 ...). Failures of the endpoint rather than of the model
+raise ``EndpointError``, which the prediction run never records as an answer
+(``eval.run.run_predictions`` stops on it): authentication and permission refusals (401, 403)
+and a missing model or route (404) at once, with ``fatal`` set; connection errors, timeouts and
+the retryable statuses once the retries are spent. A token bucket shared by all threads of one runner
 keeps the request rate under ``rate_limit`` requests/s. The image goes as a base64 data URL
 content part before the prompt text; greedy decoding (temperature 0) by default. The API key is
 read from the env var named by ``api_key_env`` at construction and kept out of ``settings``;
@@ -24,6 +28,21 @@ from stylevla.eval.samples import EvalSample
 RETRY_STATUSES = frozenset({408, 409, 429, 500, 502, 503, 504})
 #: Upper bound of one backoff wait (s).
 MAX_BACKOFF_S = 30.0
+#: HTTP statuses that mean every request will fail the same way (key, permission, model/route).
+FATAL_STATUSES = {401: "authentication", 403: "permission", 404: "no such model or route"}
+
+
+class EndpointError(RuntimeError):
+    """The endpoint failed, not the model: no answer exists to score.
+
+    ``fatal``: every further request would fail the same way (401/403/404), so a run stops at
+    once; otherwise (unreachable, timeouts, 429/5xx after the retries) a run stops after a few in
+    a row. ``status`` is the HTTP status where there was one."""
+
+    def __init__(self, message: str, *, fatal: bool, status: int | None = None) -> None:
+        super().__init__(message)
+        self.fatal = fatal
+        self.status = status
 
 
 class TokenBucket:
@@ -60,6 +79,41 @@ def _retryable(exc: BaseException) -> bool:
     if isinstance(exc, openai.APIStatusError):
         return exc.status_code in RETRY_STATUSES
     return False
+
+
+def _endpoint_error(exc: BaseException, base_url: str, api_key_env: str) -> EndpointError | None:
+    """``exc`` of the ``openai`` client as an ``EndpointError`` (None: not the endpoint's fault,
+    e.g. a 400 for one request)."""
+    import openai
+
+    if isinstance(exc, openai.APIStatusError):
+        status = exc.status_code
+        text = " ".join(str(getattr(exc, "message", "") or exc).split())[:200]
+        if status in FATAL_STATUSES:
+            hint = (
+                f"; check the key in ${api_key_env} (--api-key-env)"
+                if status in (401, 403)
+                else "; check --base-url and the model name"
+            )
+            return EndpointError(
+                f"{base_url} refused the request with HTTP {status} "
+                f"({FATAL_STATUSES[status]}): {text}{hint}",
+                fatal=True,
+                status=status,
+            )
+        if status in RETRY_STATUSES:
+            return EndpointError(
+                f"{base_url} answered HTTP {status}: {text}", fatal=False, status=status
+            )
+        return None
+    if isinstance(exc, openai.APITimeoutError):
+        return EndpointError(f"{base_url} did not answer in time ({exc})", fatal=False)
+    if isinstance(exc, openai.APIConnectionError):
+        cause = exc.__cause__ or exc
+        return EndpointError(
+            f"cannot connect to {base_url}: {type(cause).__name__}: {cause}"[:300], fatal=False
+        )
+    return None
 
 
 class OpenAIRunner(Runner):
@@ -125,7 +179,8 @@ class OpenAIRunner(Runner):
         return req
 
     def predict_messages(self, messages: list[dict[str, Any]]) -> str:
-        """One chat completion with retries; the first choice's content ('' if none)."""
+        """One chat completion with retries; the first choice's content ('' if none).
+        ``EndpointError`` when the endpoint, not the model, failed (module docstring)."""
         request = self._request(messages)
         attempt = 0
         while True:
@@ -137,6 +192,11 @@ class OpenAIRunner(Runner):
                 response = self._client.chat.completions.create(**request)
             except Exception as exc:
                 if attempt > self._retries or not _retryable(exc):
+                    endpoint = _endpoint_error(
+                        exc, self.settings["base_url"], self.settings["api_key_env"]
+                    )
+                    if endpoint is not None:
+                        raise endpoint from exc
                     raise
                 wait = min(MAX_BACKOFF_S, self._backoff * 2 ** (attempt - 1))
                 time.sleep(wait * (0.5 + random.random() / 2))
