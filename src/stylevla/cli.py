@@ -614,7 +614,33 @@ def _fmt(x, digits: int = 2) -> str:
 @click.option("--max-tokens", type=click.IntRange(1), default=None)
 @click.option("--device", default=None)
 @click.option("--dtype", default=None)
-def serve(model, host, port, export_dir, base_url, api_key_env, max_tokens, device, dtype) -> None:
+@click.option(
+    "--max-body-mb",
+    type=click.FloatRange(0.001, 1024),
+    default=8.0,
+    show_default=True,
+    help="Largest request body (MB); bigger requests get 413.",
+)
+@click.option(
+    "--max-image-mp",
+    type=click.FloatRange(0.001, 1000),
+    default=16.0,
+    show_default=True,
+    help="Largest image (megapixels), checked from its header before decoding; bigger: 400.",
+)
+def serve(
+    model,
+    host,
+    port,
+    export_dir,
+    base_url,
+    api_key_env,
+    max_tokens,
+    device,
+    dtype,
+    max_body_mb,
+    max_image_mp,
+) -> None:
     """Serve MODEL on an OpenAI-compatible /v1/chat/completions endpoint."""
     from stylevla.eval.cli_glue import main_serve
 
@@ -628,6 +654,8 @@ def serve(model, host, port, export_dir, base_url, api_key_env, max_tokens, devi
         max_tokens=max_tokens,
         device=device,
         dtype=dtype,
+        max_body_bytes=int(max_body_mb * 2**20),
+        max_image_pixels=int(max_image_mp * 1_000_000),
     )
 
 

@@ -55,17 +55,26 @@ def main_serve(
     max_tokens: int | None = None,
     device: str | None = None,
     dtype: str | None = None,
+    max_body_bytes: int | None = None,
+    max_image_pixels: int | None = None,
 ) -> None:
-    """Serve MODEL on ``host:port`` (``/v1/chat/completions``, ``/v1/models``) until stopped."""
+    """Serve MODEL on ``host:port`` (``/v1/chat/completions``, ``/v1/models``) until stopped;
+    ``max_body_bytes`` / ``max_image_pixels`` default to ``eval.serve``'s limits."""
     import uvicorn
 
-    from stylevla.eval.serve import create_app
+    from stylevla.eval.serve import MAX_BODY_BYTES, MAX_IMAGE_PIXELS, create_app
 
     runner = runner_from_options(
         model, base_url, api_key_env, export_dir, max_tokens=max_tokens, device=device,
         dtype=dtype,
     )  # fmt: skip
     try:
-        uvicorn.run(create_app(runner, model), host=host, port=int(port), log_level="info")
+        app = create_app(
+            runner,
+            model,
+            max_body_bytes=max_body_bytes or MAX_BODY_BYTES,
+            max_image_pixels=max_image_pixels or MAX_IMAGE_PIXELS,
+        )
+        uvicorn.run(app, host=host, port=int(port), log_level="info")
     finally:
         runner.close()

@@ -8,10 +8,17 @@ are ignored: the runner's own settings decide (greedy for local models). Usage t
 not measured and reported as 0. Errors use OpenAI's error body (400 for a request the runner
 cannot answer, 404 for an unknown model, 500 otherwise). Bound to 127.0.0.1 unless told otherwise;
 ``baseline:ground-truth`` needs ``export_dir`` to look served prompts up.
+
+Hostile requests cost little and get a 4xx with a message: the body is read up to
+``max_body_bytes`` (413 beyond it, by Content-Length or counted as it arrives); JSON that is not
+JSON or is nested deeper than ``MAX_JSON_DEPTH`` is a 400 (never a ``RecursionError``); every
+image's pixel count is read from its header before the runner sees the request, and one above
+``max_image_pixels`` or a decompression bomb is a 400, so no oversized image is ever decoded.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import time
 import uuid
@@ -21,7 +28,71 @@ from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 
-from stylevla.eval.runners.base import Runner
+from stylevla.eval.runners.base import MAX_IMAGE_PIXELS, Runner, data_url_image_size
+
+#: Default request body limit (bytes): a 448 × 448 render is ~50 KB, a 1280 × 720 one ~2 MB.
+MAX_BODY_BYTES = 8 * 2**20
+#: Deepest nesting of lists/objects a request may have (a chat request needs about 6).
+MAX_JSON_DEPTH = 32
+
+
+class _Refused(Exception):
+    """A request refused before it reaches the runner (status and message for the client)."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+async def _read_body(request: Request, limit: int) -> bytes:
+    """The request body, at most ``limit`` bytes (``_Refused`` 413 beyond it)."""
+    too_large = _Refused(
+        413, f"the request body is larger than the server's limit of {limit:,} bytes"
+    )
+    declared = request.headers.get("content-length", "")
+    if declared.isdigit() and int(declared) > limit:
+        raise too_large
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise too_large
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def _parse_json(body: bytes) -> Any:
+    """The decoded body; ``_Refused`` 400 for non-JSON or nesting beyond ``MAX_JSON_DEPTH``."""
+    try:
+        value = json.loads(body)
+    except RecursionError:
+        raise _Refused(400, "the request body is nested too deeply") from None
+    except ValueError:
+        raise _Refused(400, "the request body is not JSON") from None
+    stack = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict | list):
+            if depth > MAX_JSON_DEPTH:
+                raise _Refused(400, f"the request body is nested too deeply (> {MAX_JSON_DEPTH})")
+            children = item.values() if isinstance(item, dict) else item
+            stack.extend((child, depth + 1) for child in children)
+    return value
+
+
+def _check_images(messages: list[Any], max_pixels: int) -> None:
+    """Every image part's size from its header; ``_Refused`` 400 for a bad or oversized one."""
+    for message in messages:
+        content = message.get("content") if isinstance(message, dict) else None
+        for part in content if isinstance(content, list) else ():
+            if isinstance(part, dict) and part.get("type") == "image_url":
+                url = part.get("image_url")
+                url = url.get("url") if isinstance(url, dict) else url
+                try:
+                    data_url_image_size(url, max_pixels)
+                except ValueError as exc:
+                    raise _Refused(400, str(exc)) from None
 
 
 def _error(status: int, message: str, kind: str) -> JSONResponse:
@@ -29,8 +100,15 @@ def _error(status: int, message: str, kind: str) -> JSONResponse:
     return JSONResponse(status_code=status, content=body)
 
 
-def create_app(runner: Runner, model_name: str | None = None) -> FastAPI:
-    """The FastAPI app serving ``runner`` as model ``model_name`` (default: ``runner.name``)."""
+def create_app(
+    runner: Runner,
+    model_name: str | None = None,
+    *,
+    max_body_bytes: int = MAX_BODY_BYTES,
+    max_image_pixels: int = MAX_IMAGE_PIXELS,
+) -> FastAPI:
+    """The FastAPI app serving ``runner`` as model ``model_name`` (default: ``runner.name``);
+    requests above ``max_body_bytes`` or with an image above ``max_image_pixels`` are refused."""
     name = model_name or runner.name
     created = int(time.time())
     app = FastAPI(title="StyleVLA model server", version="1")
@@ -45,11 +123,12 @@ def create_app(runner: Runner, model_name: str | None = None) -> FastAPI:
     @app.post("/v1/chat/completions")
     async def chat(request: Request) -> Any:
         try:
-            body = await request.json()
-        except ValueError:
-            return _error(400, "the request body is not JSON", "invalid_request_error")
-        if not isinstance(body, dict) or not isinstance(body.get("messages"), list):
-            return _error(400, "the request needs a list of messages", "invalid_request_error")
+            body = _parse_json(await _read_body(request, max_body_bytes))
+            if not isinstance(body, dict) or not isinstance(body.get("messages"), list):
+                raise _Refused(400, "the request needs a list of messages")
+            _check_images(body["messages"], max_image_pixels)
+        except _Refused as exc:
+            return _error(exc.status, exc.message, "invalid_request_error")
         if body.get("stream"):
             return _error(400, "streaming is not supported", "invalid_request_error")
         asked = body.get("model")
@@ -88,7 +167,8 @@ def serve(
     **options: Any,
 ) -> None:
     """Build the runner for ``model_spec`` and serve it with uvicorn until interrupted;
-    ``options`` as for ``cli_glue.main_serve`` (base_url, api_key_env, max_tokens, device, dtype)."""
+    ``options`` as for ``cli_glue.main_serve`` (base_url, api_key_env, max_tokens, device, dtype,
+    max_body_bytes, max_image_pixels)."""
     from stylevla.eval.cli_glue import main_serve
 
     main_serve(model_spec, host, port, export_dir, **options)

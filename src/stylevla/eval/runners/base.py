@@ -126,18 +126,50 @@ def last_user_turn(messages: list[dict[str, Any]]) -> tuple[str, list[str]]:
     raise ValueError("no user message in the request")
 
 
-def decode_data_url(url: str):
-    """A ``data:image/...;base64,`` URL as an RGB ``PIL.Image`` (remote URLs are refused: the
-    server must not fetch from the network on a client's behalf)."""
+#: Largest image (pixels) ``decode_data_url`` decodes unless told otherwise (16 MP: 4096 × 4096;
+#: the renders are 448 × 448). Checked from the header, before any pixel is decoded.
+MAX_IMAGE_PIXELS = 16_000_000
+
+
+def data_url_image_size(url: str, max_pixels: int | None = MAX_IMAGE_PIXELS) -> tuple[int, int]:
+    """``(width, height)`` of a ``data:image/...;base64,`` URL's image, read from its header
+    without decoding the pixels. ``ValueError`` for a remote URL, bad base64, an unreadable
+    image, a decompression bomb, or more than ``max_pixels`` pixels (None: no cap of ours)."""
     from PIL import Image
 
-    if not url.startswith("data:") or ";base64," not in url:
+    if not isinstance(url, str) or not url.startswith("data:") or ";base64," not in url:
         raise ValueError("only base64 data URLs are accepted for images")
+    try:
+        raw = base64.b64decode(url.split(";base64,", 1)[1], validate=True)
+        with Image.open(io.BytesIO(raw)) as im:  # lazy: reads the header only
+            size = im.size
+    except Image.DecompressionBombError as exc:
+        raise ValueError(f"the image has too many pixels (a decompression bomb): {exc}") from None
+    except (binascii.Error, OSError, ValueError) as exc:
+        raise ValueError(f"the image data URL cannot be decoded: {exc}") from None
+    if max_pixels is not None and size[0] * size[1] > max_pixels:
+        raise ValueError(
+            f"the image is {size[0]} × {size[1]} = {size[0] * size[1]:,} pixels, above the "
+            f"limit of {max_pixels:,} pixels"
+        )
+    return size
+
+
+def decode_data_url(url: str, max_pixels: int | None = MAX_IMAGE_PIXELS):
+    """A ``data:image/...;base64,`` URL as an RGB ``PIL.Image`` (remote URLs are refused: the
+    server must not fetch from the network on a client's behalf). The pixel count is checked
+    from the header first (``data_url_image_size``), so an image above ``max_pixels`` or a
+    decompression bomb is a ``ValueError`` before anything is decoded."""
+    from PIL import Image
+
+    data_url_image_size(url, max_pixels)
     try:
         raw = base64.b64decode(url.split(";base64,", 1)[1], validate=True)
         with Image.open(io.BytesIO(raw)) as im:
             return im.convert("RGB")
-    except (binascii.Error, OSError) as exc:
+    except Image.DecompressionBombError as exc:
+        raise ValueError(f"the image has too many pixels (a decompression bomb): {exc}") from None
+    except (binascii.Error, OSError, ValueError) as exc:
         raise ValueError(f"the image data URL cannot be decoded: {exc}") from None
 
 
