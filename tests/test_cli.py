@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
 
 
 def _run(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -90,3 +93,148 @@ def test_render_export_eval_report(tmp_path):
         "eval", str(export), "--model", "nonsense:x", "--out", str(tmp_path / "bad"), check=False
     )
     assert res.returncode == 2 and "error" in res.stderr.lower()
+
+
+# --------------------------------------------------------------------------- wrong paths
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory) -> dict[str, Path]:
+    """One real folder of each kind (dataset, export, evaluation run) and the wrong things a
+    user may pass instead (a missing path, a file, an empty folder, a path below a file)."""
+    from stylevla.eval.evaluate import evaluate_run
+    from stylevla.eval.run import run_predictions
+    from stylevla.eval.runners import make_runner
+    from stylevla.export.llava import export_dataset
+
+    from .export.conftest import build_export_data
+
+    root = tmp_path_factory.mktemp("cli_paths")
+    build_export_data(root / "data", n_scenarios=2, steps=1)
+    export_dataset(root / "data", root / "export", include_all=True, ratios=(0.5, 0, 0.5))
+    run_predictions(root / "export", "test", make_runner("baseline:ctra"), root / "run")
+    evaluate_run(root / "run", figures=False)
+    (root / "afile.txt").write_text("not what any command needs\n")
+    (root / "empty").mkdir()
+    return {
+        "root": root,
+        "dataset": root / "data",
+        "export": root / "export",
+        "run": root / "run",
+        "missing": root / "missing",
+        "file": root / "afile.txt",
+        "empty": root / "empty",
+        "below_file": root / "afile.txt" / "sub",
+    }
+
+
+_CFG = str(Path(__file__).parents[1] / "configs/train/compact_bev.yaml")
+_URL = "http://127.0.0.1:9/v1"
+#: command -> (argv with {P} for the path under test, the wrong things to pass as {P}).
+_IN = ("missing", "file", "empty")
+COMMANDS: dict[str, tuple[list[str], tuple[str, ...]]] = {
+    "stats": (["stats", "{P}"], (*_IN, "export", "run")),
+    "filter": (["filter", "{P}"], (*_IN, "export", "run")),
+    "render": (["render", "{P}", "--views", "bev", "--workers", "0"], (*_IN, "export", "run")),
+    "review": (["review", "{P}", "--scenario", "x"], (*_IN, "export", "run")),
+    "export": (["export", "{P}", "--out", "{OUT}"], (*_IN, "export", "run")),
+    "export --out": (["export", "{dataset}", "--out", "{P}"], ("file", "below_file", "run")),
+    "export --template": (
+        ["export", "{dataset}", "--out", "{OUT}", "--template", "{P}"],
+        ("missing", "empty"),
+    ),
+    "eval": (
+        ["eval", "{P}", "--model", "baseline:ctra", "--out", "{OUT}"],
+        (*_IN, "dataset", "run"),
+    ),
+    "eval --out": (
+        ["eval", "{export}", "--model", "baseline:ctra", "--out", "{P}"],
+        ("file", "below_file", "dataset", "export"),
+    ),
+    "eval --style-filters": (
+        [
+            "eval",
+            "{export}",
+            "--model",
+            "baseline:ctra",
+            "--out",
+            "{OUT}",
+            "--style-filters",
+            "{P}",
+        ],
+        ("missing", "file", "empty"),
+    ),
+    "eval --model compact:": (
+        ["eval", "{export}", "--model", "compact:{P}", "--out", "{OUT}"],
+        (*_IN, "dataset", "export"),
+    ),
+    "eval --model hf:": (
+        ["eval", "{export}", "--model", "hf:{P}", "--out", "{OUT}"],
+        ("missing", "file", "empty", "dataset"),
+    ),
+    "report": (["report", "{P}", "--out", "{OUT}"], (*_IN, "dataset", "export")),
+    "report --out": (["report", "{run}", "--out", "{P}"], ("file", "dataset", "export", "run")),
+    "serve": (
+        ["serve", "--model", "baseline:ground-truth", "--export-dir", "{P}", "--port", "9"],
+        (*_IN, "dataset", "run"),
+    ),
+    "train": (
+        ["train", "--config", _CFG, "export_dir={P}", "out_dir={OUT}"],
+        (*_IN, "dataset", "run"),
+    ),
+    "train --config": (["train", "--config", "{P}"], ("missing", "empty")),
+    "train out_dir": (
+        ["train", "--config", _CFG, "export_dir={export}", "out_dir={P}"],
+        ("file", "below_file", "dataset", "export", "run"),
+    ),
+    "ablate": (
+        ["ablate", "--config", _CFG, "--variants", "reg", "export_dir={P}", "out_dir={OUT}"],
+        (*_IN, "dataset", "run"),
+    ),
+    "ablate --out": (
+        ["ablate", "--config", _CFG, "--variants", "reg", "--out", "{P}", "export_dir={export}"],
+        ("file", "dataset", "export", "run"),
+    ),
+    "merge": (["merge", "{P}", "--out", "{OUT}"], (*_IN, "dataset", "export", "run")),
+    "prompt optimize": (
+        ["prompt", "optimize", "{P}", "--model", "m", "--base-url", _URL, "--out", "{OUT}"],
+        (*_IN, "dataset", "run"),
+    ),
+    "prompt optimize --out": (
+        ["prompt", "optimize", "{export}", "--model", "m", "--base-url", _URL, "--out", "{P}"],
+        ("empty", "below_file"),
+    ),
+    "build --out": (
+        ["build", "bundled", "--out", "{P}", "--workers", "0", "--limit", "1"],
+        ("file", "below_file", "export", "run"),
+    ),
+}
+CASES = [(name, wrong) for name, (_, wrongs) in COMMANDS.items() for wrong in wrongs]
+
+
+def _tree(root: Path) -> dict[str, tuple[int, int]]:
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+    }
+
+
+@pytest.mark.parametrize(("command", "wrong"), CASES, ids=[f"{c}-{w}" for c, w in CASES])
+def test_a_wrong_path_is_one_clear_line_and_writes_nothing(folders, command, wrong):
+    """Every command, given a path that is not what it needs: exit code 2, one line on
+    stderr that names the path, nothing on stdout, no traceback, no file written anywhere."""
+    from click.testing import CliRunner
+
+    from stylevla.cli import main
+
+    argv, _ = COMMANDS[command]
+    root = folders["root"]
+    values = {k: str(v) for k, v in folders.items()}
+    path = values[wrong]
+    args = [a.format(P=path, OUT=root / "out", **values) for a in argv]
+    before = _tree(root)
+    result = CliRunner().invoke(main, args)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.exit_code == 2, (result.exit_code, result.output, result.exception)
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert Path(path).name in lines[0], lines[0]
+    assert result.stdout == "" and "Traceback" not in result.output
+    assert _tree(root) == before

@@ -16,15 +16,87 @@ console = Console(width=max(shutil.get_terminal_size((120, 24)).columns, 110))
 err = Console(stderr=True)
 
 
+class _CliError(click.ClickException):
+    """An error the user can fix: shown as one plain line ``error: ...`` on stderr, exit 2."""
+
+    exit_code = 2
+
+    def show(self, file=None) -> None:
+        click.echo(f"error: {' '.join(self.format_message().split())}", err=True)
+
+
+def _fail(message: object) -> NoReturn:
+    """Stop the command with ``error: MESSAGE`` (one line) and exit code 2."""
+    raise _CliError(str(message))
+
+
+def _param_name(param: click.Parameter | None) -> str:
+    if isinstance(param, click.Option):
+        return param.opts[-1]
+    return param.human_readable_name if param is not None else "path"
+
+
+class _Folder(click.ParamType):
+    """A folder of one kind (``stylevla.folders``): one a command reads (checked to be that
+    kind) or, with ``output``, one it writes (refused when it is a file or another kind)."""
+
+    name = "folder"
+
+    def __init__(self, kind: str | None, output: bool = False) -> None:
+        self.kind = kind
+        self.output = output
+
+    def convert(self, value, param, ctx) -> Path:
+        from stylevla import folders
+
+        try:
+            if self.output:
+                return folders.check_output(value, self.kind)
+            return folders.require(value, self.kind)
+        except folders.FolderError as exc:
+            raise _CliError(f"{_param_name(param)}: {exc}") from None
+
+
+class _File(click.ParamType):
+    """An existing file (a config, a template), or with ``output`` a file to write: a folder
+    there (or a missing input) is a one-line error."""
+
+    name = "file"
+
+    def __init__(self, output: bool = False) -> None:
+        self.output = output
+
+    def convert(self, value, param, ctx) -> Path:
+        path = Path(value)
+        if path.is_dir():
+            raise _CliError(f"{_param_name(param)}: {path} is a folder, not a file")
+        if self.output:
+            parent = path.parent
+            while not parent.exists() and parent != parent.parent:
+                parent = parent.parent
+            if parent.exists() and not parent.is_dir():
+                raise _CliError(
+                    f"{_param_name(param)}: {parent} is a file, so {path} cannot be created"
+                )
+        elif not path.is_file():
+            raise _CliError(f"{_param_name(param)}: {path} does not exist")
+        return path
+
+
+class _ModelOption(click.Option):
+    """``--model``: its help lists every form the runner registry knows, filled in when help
+    is shown (so the baselines module is imported only then)."""
+
+    def get_help_record(self, ctx):
+        from stylevla.eval.runners import RUNNER_USAGE
+
+        self.help = f"{self.help or ''} {'; '.join(RUNNER_USAGE.values())}.".strip()
+        return super().get_help_record(ctx)
+
+
 def _config_option(help_text: str):
     """The ``--config`` option of the training commands (an existing YAML file)."""
-    return click.option(
-        "--config",
-        "config_path",
-        required=True,
-        type=click.Path(exists=True, dir_okay=False, path_type=Path),
-        help=help_text,
-    )
+    return click.option("--config", "config_path", required=True, type=_File(), help=help_text)
 
 
 def _progress(title: str, fields: str):
@@ -50,12 +122,6 @@ def _progress(title: str, fields: str):
     )
 
 
-def _fail(message: object, code: int = 2) -> NoReturn:
-    """Print ``error: MESSAGE`` as one plain line on stderr (no markup, no wrapping) and exit."""
-    click.echo(f"error: {' '.join(str(message).split())}", err=True)
-    sys.exit(code)
-
-
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="stylevla")
 def main() -> None:
@@ -68,7 +134,7 @@ def main() -> None:
     "--out",
     "out",
     required=True,
-    type=click.Path(file_okay=False, path_type=Path),
+    type=_Folder("dataset", output=True),
     help="DATA_DIR to write (resumed if it exists).",
 )
 @click.option(
@@ -204,7 +270,7 @@ def build(
 
 
 @main.command()
-@click.argument("data_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("data_dir", type=_Folder("dataset"))
 def stats(data_dir: Path) -> None:
     """The paper's Table II for DATA_DIR (kept vs. all, per style) and style separability."""
     from stylevla.dataset.stats import print_stats
@@ -213,7 +279,7 @@ def stats(data_dir: Path) -> None:
 
 
 @main.command("filter")
-@click.argument("data_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("data_dir", type=_Folder("dataset"))
 @click.option(
     "--threshold",
     type=click.FloatRange(0, 100),
@@ -237,14 +303,13 @@ def filter_cmd(data_dir: Path, threshold, refit, seed) -> None:
         try:
             result = refilter(data_dir, threshold)
         except FileNotFoundError as exc:
-            err.print(f"[red]error:[/] {exc}")
-            sys.exit(2)
+            _fail(exc)
     for style, info in result.items():
         console.print(f"{style}: kept {info['kept']}/{info['n']} ({info['kept_pct']:.1f} %)")
 
 
 @main.command()
-@click.argument("data_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("data_dir", type=_Folder("dataset"))
 @click.option(
     "--views", default="bev,fpv", show_default=True, help="Comma-separated views: bev, fpv."
 )
@@ -287,8 +352,7 @@ def render(data_dir: Path, views, backend, workers, carla_host, carla_port) -> N
             summary = render_dataset(data_dir, config, workers=workers, on_progress=on_progress)
         except Exception as exc:  # e.g. no CARLA server: a clear one-line message
             if type(exc).__name__ in {"CarlaUnavailable", "ValueError"}:
-                err.print(f"[red]error:[/] {exc}")
-                sys.exit(2)
+                _fail(exc)
             raise
     for view in view_tuple:
         rejected = {r: n for (v, r), n in summary.rejected.items() if v == view}
@@ -309,7 +373,7 @@ def render(data_dir: Path, views, backend, workers, carla_host, carla_port) -> N
 
 
 @main.command()
-@click.argument("data_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("data_dir", type=_Folder("dataset"))
 @click.option(
     "--scenario",
     "scenario_id",
@@ -323,8 +387,7 @@ def review(data_dir: Path, scenario_id: str) -> None:
     try:
         path = write_contact_sheet(data_dir, scenario_id)
     except (KeyError, ValueError, FileNotFoundError) as exc:
-        err.print(f"[red]error:[/] {exc}")
-        sys.exit(2)
+        _fail(exc)
     console.print(f"contact sheet: {path}")
     console.print(
         f"reject list (one instance or scenario id per line): {data_dir / 'review' / 'rejects.txt'}"
@@ -332,12 +395,12 @@ def review(data_dir: Path, scenario_id: str) -> None:
 
 
 @main.command()
-@click.argument("data_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("data_dir", type=_Folder("dataset"))
 @click.option(
     "--out",
     "out",
     required=True,
-    type=click.Path(file_okay=False, path_type=Path),
+    type=_Folder("export", output=True),
     help="EXPORT_DIR to write.",
 )
 @click.option("--view", type=click.Choice(["bev", "fpv"]), default="bev", show_default=True)
@@ -358,7 +421,7 @@ def review(data_dir: Path, scenario_id: str) -> None:
 @click.option(
     "--template",
     "template_path",
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    type=_File(),
     default=None,
     help="Prompt template JSON (e.g. from `stylevla prompt optimize`).",
 )
@@ -407,8 +470,7 @@ def export(
             held_out_eval=held_out_commands,
         )
     except ValueError as exc:
-        err.print(f"[red]error:[/] {exc}")
-        sys.exit(2)
+        _fail(exc)
     from rich.table import Table
 
     from stylevla.styles import STYLES
@@ -437,20 +499,16 @@ def export(
 
 
 @main.command("eval")
-@click.argument("export_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("export_dir", type=_Folder("export"))
 @click.option(
     "--split", type=click.Choice(["train", "val", "test"]), default="test", show_default=True
 )
-@click.option(
-    "--model",
-    required=True,
-    help="baseline:ground-truth|constant-velocity|constant-acceleration|ctra, openai:NAME, hf:PATH[:ADAPTER]",
-)
+@click.option("--model", cls=_ModelOption, required=True, help="One of")
 @click.option(
     "--out",
     "out",
     required=True,
-    type=click.Path(file_okay=False, path_type=Path),
+    type=_Folder("evaluation run", output=True),
     help="RUN_DIR (resumed if it exists).",
 )
 @click.option("--limit", type=click.IntRange(1), default=None, help="Evaluate the first N samples.")
@@ -489,6 +547,13 @@ def export(
     default=None,
     help="At most N states get counterfactual queries (4 extra requests each; for paid endpoints).",
 )
+@click.option(
+    "--style-filters",
+    type=_File(),
+    default=None,
+    help="style_filters.json of another export, for an export without a training split "
+    "(style adherence needs the training split's per-style Gaussians).",
+)
 def eval_cmd(
     export_dir,
     split,
@@ -507,16 +572,24 @@ def eval_cmd(
     dtype,
     counterfactual,
     counterfactual_limit,
+    style_filters,
 ) -> None:
     """Run MODEL on a split of EXPORT_DIR, then score it: metrics.json, report.md, figures/.
 
     Each queried state is asked once per style command (--counterfactual), so the report can
     say whether the answer follows the command (command response, docs/evaluation.md)."""
-    from stylevla.eval.cli_glue import runner_from_options
+    from stylevla.eval.cli_glue import check_style_filters, runner_from_options
     from stylevla.eval.evaluate import evaluate_run
+    from stylevla.eval.report import empty_column_notes
     from stylevla.eval.run import run_predictions
     from stylevla.eval.runners.openai_runner import EndpointError
 
+    try:
+        if style_filters is not None:
+            check_style_filters(style_filters)
+    except ValueError as exc:
+        _fail(f"--style-filters: {exc}")
+    _check_split(export_dir, split)
     try:
         runner = runner_from_options(
             model,
@@ -532,8 +605,7 @@ def eval_cmd(
             dtype,
         )
     except (ValueError, TypeError, FileNotFoundError, OSError) as exc:
-        err.print(f"[red]error:[/] {exc}")
-        sys.exit(2)
+        _fail(exc)
     with _progress(model, "{task.fields[failed]} failed") as progress:
         bar = progress.add_task("eval", total=None, failed=0)
         failed = {"n": 0}
@@ -567,7 +639,7 @@ def eval_cmd(
             _fail(exc)
         finally:
             runner.close()
-    metrics = evaluate_run(out, export_dir)
+    metrics = evaluate_run(out, export_dir, style_filters=style_filters)
     o = metrics["overall"]
     console.print(
         f"{summary['asked']} asked, {summary['skipped']} already answered · Score {o['score']:.3f} "
@@ -583,7 +655,24 @@ def eval_cmd(
             f"counterfactual Score {_fmt(m['counterfactual']['score'], 3)} vs factual "
             f"{_fmt(m['factual']['score'], 3)} on {response['states']} states"
         )
+    for note in empty_column_notes(metrics):
+        console.print(f"  empty: {note}", markup=False)
     console.print(f"report: {Path(out) / 'report.md'}")
+
+
+def _check_split(export_dir: Path, split: str) -> None:
+    """Stop with one line when ``split`` of the export is missing or empty (before any write)."""
+    from stylevla.eval.samples import load_samples
+    from stylevla.export.llava import read_export_meta
+
+    try:
+        empty = not load_samples(export_dir, split, limit=1)
+    except (OSError, ValueError) as exc:
+        _fail(exc)
+    if empty:
+        counts = read_export_meta(export_dir).get("counts", {})
+        sizes = ", ".join(f"{s} {counts.get(s, '?')}" for s in ("train", "val", "test"))
+        _fail(f"the {split} split of {export_dir} has no samples ({sizes}); choose another --split")
 
 
 def _pct(x) -> str:
@@ -595,7 +684,7 @@ def _fmt(x, digits: int = 2) -> str:
 
 
 @main.command()
-@click.option("--model", required=True, help="Any MODEL of `stylevla eval`.")
+@click.option("--model", cls=_ModelOption, required=True, help="One of")
 @click.option(
     "--host",
     default="127.0.0.1",
@@ -605,7 +694,7 @@ def _fmt(x, digits: int = 2) -> str:
 @click.option("--port", type=int, default=8000, show_default=True)
 @click.option(
     "--export-dir",
-    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    type=_Folder("export"),
     default=None,
     help="Needed by baseline:ground-truth.",
 )
@@ -660,18 +749,9 @@ def serve(
 
 
 @main.command()
-@click.argument(
-    "run_dirs",
-    nargs=-1,
-    required=True,
-    type=click.Path(exists=True, file_okay=False, path_type=Path),
-)
+@click.argument("run_dirs", nargs=-1, required=True, type=_Folder("evaluation run"))
 @click.option(
-    "--out",
-    "out",
-    required=True,
-    type=click.Path(file_okay=False, path_type=Path),
-    help="REPORT_DIR to write.",
+    "--out", "out", required=True, type=_Folder("report", output=True), help="REPORT_DIR to write."
 )
 def report(run_dirs, out) -> None:
     """Put evaluated runs side by side: the paper's table columns, per style, figures (md, CSV, JSON)."""
@@ -685,7 +765,7 @@ def report(run_dirs, out) -> None:
 @click.argument("overrides", nargs=-1)
 @click.option(
     "--deepspeed",
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    type=_File(),
     default=None,
     help="DeepSpeed JSON, e.g. configs/deepspeed/zero2.json.",
 )
@@ -701,7 +781,9 @@ def train(config_path: Path, overrides, deepspeed) -> None:
     from stylevla.train.config import is_compact, load_config_dict
 
     try:
-        compact = is_compact(load_config_dict(config_path, list(overrides)))
+        data = load_config_dict(config_path, list(overrides))
+        _check_training_folders(data, data.get("out_dir"))
+        compact = is_compact(data)
         # the compact trainer reports per step; the HF Trainer draws its own bar
         bar = _progress("train", "loss {task.fields[loss]}") if compact else nullcontext()
         with bar as progress:
@@ -721,9 +803,25 @@ def train(config_path: Path, overrides, deepspeed) -> None:
                 progress=on_step if compact else None,
             )
     except (ValueError, KeyError, ImportError, FileNotFoundError) as exc:
-        err.print(f"[red]error:[/] {exc}")
-        sys.exit(2)
+        _fail(exc)
     console.print(f"run: {run_dir} (checkpoints, train_log.jsonl, train_dynamics.png)")
+
+
+def _check_training_folders(data: dict, out_dir) -> None:
+    """The config's ``export_dir`` must be an export and ``out_dir`` (the run, or the ablation
+    folder) writable as one; ``FolderError`` naming the key otherwise (before any write)."""
+    from stylevla import folders
+
+    if data.get("export_dir"):
+        try:
+            folders.require(data["export_dir"], folders.EXPORT)
+        except folders.FolderError as exc:
+            raise folders.FolderError(f"export_dir: {exc}") from None
+    if out_dir:
+        try:
+            folders.check_output(out_dir, folders.TRAIN_RUN)
+        except folders.FolderError as exc:
+            raise folders.FolderError(f"out_dir: {exc}") from None
 
 
 @main.command()
@@ -741,7 +839,7 @@ def train(config_path: Path, overrides, deepspeed) -> None:
 @click.option(
     "--out",
     "out",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=_Folder(None, output=True),
     default=None,
     help="ABLATION_DIR (default: the config's out_dir/ablation).",
 )
@@ -753,8 +851,13 @@ def ablate(config_path, variants, subsets, out, split, limit, max_tokens, overri
     """Train each loss variant (× data subset) with the same seed and data order, evaluate
     each with the harness, and write one table and figure. OVERRIDES are key=value."""
     from stylevla.experiments.ablate import run_ablation
+    from stylevla.train.config import load_config_dict
 
     names = [v.strip() for v in variants.split(",") if v.strip()]
+    try:
+        _check_training_folders(load_config_dict(config_path, list(overrides)), None)
+    except ValueError as exc:
+        _fail(exc)
     try:
         sizes = [None] if not subsets else [int(x) for x in subsets.split(",") if x.strip()]
     except ValueError:
@@ -774,18 +877,17 @@ def ablate(config_path, variants, subsets, out, split, limit, max_tokens, overri
             on_stage=lambda msg: console.print(f"[bold]ablate:[/] {msg}"),
         )
     except (ValueError, KeyError, ImportError, FileNotFoundError) as exc:
-        err.print(f"[red]error:[/] {exc}")
-        sys.exit(2)
+        _fail(exc)
     console.print(f"ablation: {path}")
 
 
 @main.command()
-@click.argument("checkpoint", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("checkpoint", type=_Folder("LoRA checkpoint"))
 @click.option(
     "--out",
     "out",
     required=True,
-    type=click.Path(file_okay=False, path_type=Path),
+    type=_Folder(None, output=True),
     help="MERGED_DIR for vLLM / LMDeploy.",
 )
 def merge(checkpoint: Path, out: Path) -> None:
@@ -801,7 +903,7 @@ def prompt() -> None:
 
 
 @prompt.command("optimize")
-@click.argument("export_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("export_dir", type=_Folder("export"))
 @click.option("--model", required=True, help="Model name served by the endpoint.")
 @click.option(
     "--base-url", required=True, help="OpenAI-compatible endpoint, e.g. http://127.0.0.1:8000/v1"
@@ -835,7 +937,7 @@ def prompt() -> None:
 @click.option(
     "--out",
     required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=_File(output=True),
     help="Template JSON to write (use with `export --template`).",
 )
 def prompt_optimize(
@@ -859,8 +961,7 @@ def prompt_optimize(
             with_image=not no_image,
         )
     except (ValueError, RuntimeError) as exc:
-        err.print(f"[red]error:[/] {exc}")
-        sys.exit(2)
+        _fail(exc)
     console.print(
         f"score {r['baseline_score']:.3f} -> {r['best_score']:.3f} ({r['n_candidates']} candidates, {r['lm_calls']} LM calls); template: {out}"
     )

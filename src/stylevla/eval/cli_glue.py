@@ -39,9 +39,41 @@ def runner_from_options(
         settings = {k: v for k, v in opts.items() if v is not None}
         return make_runner(model, base_url=base_url, api_key_env=api_key_env, **settings)
     if model.startswith("hf:"):
+        from pathlib import Path
+
+        for part in model[len("hf:") :].split(":"):
+            if part and Path(part).is_file():
+                raise ValueError(f"{part} is a file; hf:PATH[:ADAPTER] takes model folders")
         opts = {"max_new_tokens": max_tokens, "device": device, "dtype": dtype}
         return make_runner(model, **{k: v for k, v in opts.items() if v is not None})
     return make_runner(model, export_dir=export_dir)
+
+
+def check_style_filters(path: str | os.PathLike[str]) -> None:
+    """``ValueError`` unless ``path`` is an export's ``style_filters.json`` (readable, per-style
+    Gaussians of the 2 Hz answer features). A dataset's ``filter.json`` is refused: it is fitted
+    on the planner's 0.1 s features, which a model's 0.5 s answer cannot be compared with."""
+    import json
+    from pathlib import Path
+
+    from stylevla import folders
+    from stylevla.dataset.conformance import load_filters
+    from stylevla.dataset.store import FILTER_NAME
+
+    path = Path(path)
+    if path.name == FILTER_NAME and folders.is_kind(path.parent, folders.DATASET):
+        raise ValueError(
+            f"{path} is a dataset's conformance filter (0.1 s features); pass an export's "
+            "style_filters.json (fitted on the 0.5 s answers, like the model's)"
+        )
+    try:
+        filters, _ = load_filters(path)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        if isinstance(exc, json.JSONDecodeError):
+            exc = "not JSON"
+        raise ValueError(f"{path} is not a style_filters.json ({exc})") from None
+    if not filters:
+        raise ValueError(f"{path} holds no per-style filters")
 
 
 def main_serve(

@@ -5,8 +5,10 @@ Design: ``load_run`` joins ``RUN_DIR/predictions.jsonl`` with the split's sample
 the export's order), so every number is computed once, vectorised, by the existing functions:
 ``per_sample_metrics`` → ``aggregate`` (means over generated samples and the all-samples PSR/MR)
 → both score forms (per-sample mean over all samples, and the formula on aggregates); then
-per-style tables, style adherence (``adherence``) when ``EXPORT_DIR/style_filters.json``
-exists, and timing; and, when the run asked counterfactual queries (``eval.counterfactual``), the
+per-style tables, style adherence (``adherence``: under ``EXPORT_DIR/style_filters.json`` or the
+filters of another export passed as ``style_filters``; without any, the contrast alone and the
+reason under ``adherence.unavailable``), and timing; and, when the run asked counterfactual
+queries (``eval.counterfactual``), the
 command-response block (``command_response``): the queried states' answers to every style's
 command as (S, K, T, 5) arrays, their command response, effect sizes, future identification,
 the factual and counterfactual Scores, and the same numbers of the two references (oracle and
@@ -254,8 +256,11 @@ def _block(per_sample: dict[str, np.ndarray], valid: np.ndarray, seconds: np.nda
     return agg
 
 
-def compute_metrics(run: dict[str, Any]) -> dict[str, Any]:
-    """Everything ``metrics.json`` holds, from ``load_run``'s output (no file written)."""
+def compute_metrics(
+    run: dict[str, Any], style_filters: str | os.PathLike[str] | None = None
+) -> dict[str, Any]:
+    """Everything ``metrics.json`` holds, from ``load_run``'s output (no file written);
+    ``style_filters``: a ``style_filters.json`` to use instead of the export's own."""
     valid, pred, gt = run["valid"], run["pred"], run["gt"]
     per_sample = per_sample_metrics(pred, gt, valid, run["current"])
     scores = sample_scores(per_sample, valid)
@@ -315,7 +320,7 @@ def compute_metrics(run: dict[str, Any]) -> dict[str, Any]:
             **{k: per_sample[k].tolist() for k in METRIC_KEYS},
         },
     }
-    adherence = compute_adherence(run)
+    adherence = compute_adherence(run, style_filters)
     if adherence is not None:
         out["adherence"] = adherence
     response = compute_command_response(run)
@@ -382,19 +387,35 @@ def compute_command_response(run: dict[str, Any]) -> dict[str, Any] | None:
     }
 
 
-def compute_adherence(run: dict[str, Any]) -> dict[str, Any] | None:
-    """Style adherence of the predictions and of the ground truth (the ceiling), or None when
-    the export has no ``style_filters.json``."""
+def compute_adherence(
+    run: dict[str, Any], style_filters: str | os.PathLike[str] | None = None
+) -> dict[str, Any] | None:
+    """Style adherence of the predictions and of the ground truth (the ceiling) under
+    ``style_filters`` (default: the export's ``style_filters.json``), and the style contrast;
+    None for an empty split. Without filters (an export with no training split) the contrast,
+    which needs none, is still computed and ``unavailable`` says why adherence is not."""
     from stylevla.eval.adherence import scene_contrast, style_adherence
 
-    path = Path(run["export_dir"]) / STYLE_FILTERS_NAME
-    if not path.exists() or not run["ids"]:
+    if not run["ids"]:
         return None
-    filters, threshold = load_filters(path)
-    model = style_adherence(run["pred"], run["valid"], run["styles"], filters, threshold)
-    truth = style_adherence(
-        run["gt"], np.ones(len(run["ids"]), dtype=bool), run["styles"], filters, threshold
-    )
+    path = Path(style_filters) if style_filters else Path(run["export_dir"]) / STYLE_FILTERS_NAME
+    if style_filters and not path.is_file():
+        raise FileNotFoundError(f"style filters {path} not found")
+    model: dict[str, Any] = {}
+    truth: dict[str, Any] = {}
+    unavailable = None
+    if path.exists():
+        filters, threshold = load_filters(path)
+        model = style_adherence(run["pred"], run["valid"], run["styles"], filters, threshold)
+        truth = style_adherence(
+            run["gt"], np.ones(len(run["ids"]), dtype=bool), run["styles"], filters, threshold
+        )
+    else:
+        unavailable = (
+            f"no {STYLE_FILTERS_NAME} in {run['export_dir']} (it is written from the training "
+            f"split, which this export does not have): pass --style-filters "
+            f"OTHER_EXPORT/{STYLE_FILTERS_NAME} of an export with one"
+        )
     metas = [r.get("meta", {}) for r in run["records"]]
     contrast = scene_contrast(
         run["pred"],
@@ -404,12 +425,14 @@ def compute_adherence(run: dict[str, Any]) -> dict[str, Any] | None:
         [m.get("agents") or [] for m in metas],
     )
     per_sample = {
-        "conformance": model.pop("conformance"),
-        "assigned": model.pop("assigned"),
-        "gt_conformance": truth.pop("conformance"),
-        "gt_assigned": truth.pop("assigned"),
+        "conformance": model.pop("conformance", None),
+        "assigned": model.pop("assigned", None),
+        "gt_conformance": truth.pop("conformance", None),
+        "gt_assigned": truth.pop("assigned", None),
     }
     return {
+        "style_filters": None if unavailable else str(path),
+        "unavailable": unavailable,
         "model": model,
         "ground_truth": truth,
         "contrast": contrast,
@@ -425,17 +448,19 @@ def evaluate_run(
     run_dir: str | os.PathLike[str],
     export_dir: str | os.PathLike[str] | None = None,
     figures: bool = True,
+    style_filters: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``run_dir``: write ``metrics.json`` (atomic), ``report.md`` and ``figures/``.
 
     ``export_dir`` defaults to the run's ``meta.json`` ``export_dir``. Returns the metrics dict
     as written (NaN as None). Samples of the split without a prediction line count as failures
-    in the all-samples numbers (``counts.missing``).
+    in the all-samples numbers (``counts.missing``). ``style_filters``: the filters of another
+    export for an export without ``style_filters.json`` (``compute_adherence``).
     """
     from stylevla.eval.plots import figures_for_runs
 
     run = load_run(run_dir, export_dir)
-    metrics = _finite(compute_metrics(run))
+    metrics = _finite(compute_metrics(run, style_filters))
     run_dir = Path(run_dir)
     fig_paths: list[Path] = []
     if figures:

@@ -250,6 +250,46 @@ def _response_md(metrics: Mapping[str, Any]) -> str:
     return "\n".join(out) + "\n"
 
 
+def _why_empty(metrics: Mapping[str, Any], key: str) -> str:
+    """Why the column ``key`` of a run's row has no value."""
+    counts = metrics.get("counts") or {}
+    adh = metrics.get("adherence") or {}
+    if not counts.get("samples"):
+        return "the split has no samples"
+    if key in ("adherence", "nearest_accuracy"):
+        return adh.get("unavailable") or "no generated sample to score"
+    if key == "contrast":
+        return (
+            "no contrast case: no sample's other-style planner futures differ from the "
+            "requested one's beyond the tolerance"
+        )
+    if key == "time_s":
+        return "no prediction line was timed"
+    if not counts.get("generated"):
+        return "no sample was generated (see the failures)"
+    return "undefined for this run"
+
+
+def empty_column_notes(metrics: Mapping[str, Any]) -> list[str]:
+    """One line per reason why columns of the run's table row are empty ("–"), naming them."""
+    row = table_row(metrics)
+    by_reason: dict[str, list[str]] = {}
+    for key, header, _ in COLUMNS:
+        if row.get(key) is None:
+            by_reason.setdefault(_why_empty(metrics, key), []).append(header)
+    return [f"{', '.join(headers)}: {why}" for why, headers in by_reason.items()]
+
+
+def _empty_md(named: Sequence[tuple[str | None, Mapping[str, Any]]]) -> str:
+    """ "Empty columns" bullet list for runs (name None: a one-run report)."""
+    lines = [
+        f"- {f'{name}: ' if name else ''}{note}"
+        for name, metrics in named
+        for note in empty_column_notes(metrics)
+    ]
+    return ("Empty columns (–):\n\n" + "\n".join(lines) + "\n") if lines else ""
+
+
 def _md_table(rows: Sequence[tuple[str, Mapping[str, Any]]], first: str) -> str:
     head = "| " + " | ".join([first, *(h for _, h, _ in COLUMNS)]) + " |"
     sep = "|---|" + "---:|" * len(COLUMNS)
@@ -276,6 +316,8 @@ def _confusion_md(adh: Mapping[str, Any]) -> str:
 def _adherence_md(adh: Mapping[str, Any] | None) -> str:
     if not adh:
         return "No `style_filters.json` in the export: style adherence not computed.\n"
+    if adh.get("unavailable"):
+        return f"Style adherence not computed: {adh['unavailable']}.\n\n" + _contrast_md(adh)
     m, g = adh.get("model") or {}, adh.get("ground_truth") or {}
 
     def pct(x: Any) -> str:
@@ -297,6 +339,17 @@ def _adherence_md(adh: Mapping[str, Any] | None) -> str:
         "",
         "Nearest-style confusion of the model's predictions:\n",
         _confusion_md(adh),
+    ]
+    return "\n".join(out) + "\n" + _contrast_md(adh)
+
+
+def _contrast_md(adh: Mapping[str, Any]) -> str:
+    """The style-contrast table of ``metrics["adherence"]`` (needs no style filters)."""
+
+    def pct(x: Any) -> str:
+        return "–" if x is None else f"{100 * float(x):.1f}"
+
+    out = [
         "Factual style contrast (each state asked only for the style that produced it, so "
         "continuing the history already lands on the requested style's side: a style-blind "
         "constant-velocity extrapolation can score high here; the style number is command "
@@ -328,6 +381,7 @@ def run_report_markdown(metrics: Mapping[str, Any]) -> str:
         f"prediction lines, {c.get('generated')} generated, {c.get('missing')} missing "
         "(counted as failures).\n",
         _md_table([(str(metrics.get("model")), table_row(metrics))], "model"),
+        _empty_md([(None, metrics)]),
         FORM_NOTES,
         "## Per style\n",
         _md_table(
@@ -403,6 +457,7 @@ def write_comparison(
         + (" — **different splits: rows are not comparable**" if len(splits) > 1 else "")
         + "\n",
         _md_table(list(zip(names, rows, strict=True)), "model"),
+        _empty_md(list(zip(names, all_metrics, strict=True))),
         FORM_NOTES,
         f"> {PAPER_NOTE}\n",
         _compare_response_md(names, all_metrics),

@@ -174,7 +174,8 @@ def render_dataset(
     workers: int = 1,
     on_progress: Callable[[ShardOutcome, int, int], None] | None = None,
 ) -> RenderSummary:
-    """Render every done shard of ``data_dir``; writes ``renders/quality.json`` with the counts."""
+    """Render every done shard of ``data_dir``; writes ``renders/quality.json`` with the counts.
+    ``ValueError`` (before anything is written) when it has no planned instances."""
     from stylevla.dataset.store import DatasetStore, atomic_write_json
 
     data_dir = Path(data_dir)
@@ -187,6 +188,8 @@ def render_dataset(
         and entry.get("n_instances", 0) > 0
         and store.has_shard(key)
     ]
+    if not tasks:  # nothing to do: write nothing (no renders/quality.json) and say so
+        raise ValueError(f"{data_dir} has no planned instances to render; build it first")
     replayer = None
     if config.backend_for("fpv") == "carla" and "fpv" in config.views:
         from stylevla.render.carla import CarlaReplayer
