@@ -238,3 +238,79 @@ def test_a_wrong_path_is_one_clear_line_and_writes_nothing(folders, command, wro
     assert Path(path).name in lines[0], lines[0]
     assert result.stdout == "" and "Traceback" not in result.output
     assert _tree(root) == before
+
+
+# --------------------------------------------------------------------------- eval options
+def test_eval_help_lists_every_model_prefix_the_registry_knows():
+    import re
+
+    from click.testing import CliRunner
+
+    from stylevla.cli import main
+    from stylevla.eval.runners.base import MODEL_PREFIXES, make_runner
+    from stylevla.eval.runners.baselines import BASELINES
+
+    for command in ("eval", "serve"):
+        text = CliRunner().invoke(main, [command, "--help"]).output
+        text = re.sub(r"-\s+", "-", " ".join(text.split()))  # undo the wrapping
+        for prefix in MODEL_PREFIXES:
+            assert f"{prefix}:" in text, (command, prefix)
+        for name in BASELINES:
+            assert name in text, (command, name)
+    assert "compact:RUN_DIR" in text
+    for prefix in MODEL_PREFIXES:  # every prefix listed is one make_runner dispatches on
+        try:
+            make_runner(f"{prefix}:/nonexistent")
+        except Exception as exc:  # any error but "unknown prefix"
+            assert "unknown model prefix" not in str(exc), prefix
+
+
+def test_eval_without_a_training_split_says_why_and_takes_other_filters(folders, tmp_path):
+    """An export with no training split has no style_filters.json: the report says why the
+    adherence columns are empty (and still computes the contrast, which needs no filters);
+    --style-filters takes another export's filters and fills them."""
+    from click.testing import CliRunner
+
+    from stylevla.cli import main
+    from stylevla.export.llava import export_dataset
+
+    test_only = tmp_path / "test_only"
+    export_dataset(folders["dataset"], test_only, include_all=True, ratios=(0, 0, 1))
+    assert not (test_only / "style_filters.json").exists()
+    base = ["eval", str(test_only), "--model", "baseline:ctra"]
+    res = CliRunner().invoke(main, [*base, "--out", str(tmp_path / "plain")])
+    assert res.exit_code == 0, res.output
+    assert "empty: Adherent (%), Style acc. (%): no style_filters.json" in " ".join(
+        res.stdout.split()
+    )
+    report = (tmp_path / "plain" / "report.md").read_text()
+    assert "Empty columns" in report and "--style-filters" in report
+    assert "Style adherence not computed" in report
+    adh = json.loads((tmp_path / "plain" / "metrics.json").read_text())["adherence"]
+    assert adh["unavailable"] and isinstance(adh["contrast"]["overall"]["cases"], int)
+
+    filters = folders["export"] / "style_filters.json"
+    res = CliRunner().invoke(
+        main, [*base, "--out", str(tmp_path / "filtered"), "--style-filters", str(filters)]
+    )
+    assert res.exit_code == 0, res.output
+    metrics = json.loads((tmp_path / "filtered" / "metrics.json").read_text())
+    model = metrics["adherence"]["model"]
+    assert metrics["adherence"]["style_filters"] == str(filters)
+    assert model["adherent_rate_all"] is not None and model["nearest_accuracy_all"] is not None
+    assert "Style adherence not computed" not in (tmp_path / "filtered" / "report.md").read_text()
+
+    res = CliRunner().invoke(
+        main, [*base, "--out", str(tmp_path / "bad"), "--style-filters", str(folders["file"])]
+    )
+    assert res.exit_code == 2 and "not a style_filters.json" in res.stderr
+    dataset_filter = folders["dataset"] / "filter.json"  # fitted on the planner's 0.1 s features
+    dataset_filter.write_bytes(filters.read_bytes())
+    try:
+        res = CliRunner().invoke(
+            main, [*base, "--out", str(tmp_path / "bad"), "--style-filters", str(dataset_filter)]
+        )
+    finally:
+        dataset_filter.unlink()
+    assert res.exit_code == 2 and "dataset's conformance filter" in res.stderr
+    assert not (tmp_path / "bad").exists()

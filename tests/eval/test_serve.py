@@ -166,3 +166,33 @@ def test_memory_stays_flat_over_200_huge_pixel_pngs(tiny_vlm):
     assert statuses == [400] * 200
     assert peak["mb"] - before < 30, (before, peak["mb"], after)
     assert after - before < 20, (before, after)
+
+
+def test_serve_command_takes_the_limits_as_options():
+    """``stylevla serve --max-body-mb --max-image-mp`` as a user starts it."""
+    import subprocess
+    import sys
+
+    from ..serving import free_port
+
+    port = free_port()
+    cmd = [sys.executable, "-m", "stylevla", "serve", "--model", SPEC, "--port", str(port),
+           "--max-body-mb", "0.1", "--max-image-mp", "0.5"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        url = f"http://127.0.0.1:{port}/v1"
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                httpx.get(f"{url}/models", timeout=1)
+                break
+            except httpx.TransportError:
+                assert time.monotonic() < deadline and proc.poll() is None, "serve did not start"
+                time.sleep(0.2)
+        body = {"messages": [{"role": "user", "content": "x" * 200_000}]}
+        _error(httpx.post(f"{url}/chat/completions", json=body), 413, "104,857 bytes")
+        big = chat_body(data_url(png_bytes(1000, 1000)))  # 1 MP > 0.5 MP
+        _error(httpx.post(f"{url}/chat/completions", json=big), 400, "500,000 pixels")
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
