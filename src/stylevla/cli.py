@@ -755,9 +755,24 @@ def serve(
 )
 def report(run_dirs, out) -> None:
     """Put evaluated runs side by side: the paper's table columns, per style, figures (md, CSV, JSON)."""
-    from stylevla.eval.evaluate import compare_runs
+    import json
 
-    console.print(f"report: {compare_runs(list(run_dirs), out)}")
+    from stylevla.eval.evaluate import compare_runs
+    from stylevla.eval.run import META_NAME
+
+    for run_dir in run_dirs:  # a run cut short by its endpoint has nothing to score yet
+        meta_path = run_dir / META_NAME
+        meta = json.loads(meta_path.read_text(encoding="utf-8")) if meta_path.is_file() else {}
+        stopped = (meta.get("sessions") or [{}])[-1].get("endpoint_error")
+        if stopped:
+            _fail(
+                f"{run_dir}: its last eval stopped on an endpoint error; rerun that eval "
+                f"to finish it ({stopped})"
+            )
+    try:
+        console.print(f"report: {compare_runs(list(run_dirs), out)}")
+    except (OSError, ValueError) as exc:
+        _fail(exc)
 
 
 @main.command()

@@ -167,3 +167,16 @@ def test_eval_on_a_closed_port_and_a_refused_key_exits_non_zero(export_dir, tmp_
     assert "HTTP 401" in res.stderr and "Traceback" not in res.stderr
     assert "sk-wrong-key" not in res.stderr + res.stdout and gate.requests == 1
     assert not (tmp_path / "refused" / "metrics.json").exists()
+
+
+def test_report_refuses_a_run_stopped_by_its_endpoint(export_dir, tmp_path):
+    from click.testing import CliRunner
+
+    from stylevla.cli import main
+
+    gate = Gate(401, refuse=lambda k: k > 1)
+    with LocalServer(gate.app) as url, pytest.raises(EndpointError):
+        run_predictions(export_dir, "test", _runner(url), tmp_path / "run")
+    res = CliRunner().invoke(main, ["report", str(tmp_path / "run"), "--out", str(tmp_path / "r")])
+    assert res.exit_code == 2 and "stopped on an endpoint error" in res.stderr
+    assert not (tmp_path / "r").exists()
