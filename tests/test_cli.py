@@ -247,18 +247,18 @@ def test_eval_help_lists_every_model_prefix_the_registry_knows():
     from click.testing import CliRunner
 
     from stylevla.cli import main
-    from stylevla.eval.runners.base import MODEL_PREFIXES, make_runner
+    from stylevla.eval.runners import RUNNERS, make_runner
     from stylevla.eval.runners.baselines import BASELINES
 
     for command in ("eval", "serve"):
         text = CliRunner().invoke(main, [command, "--help"]).output
         text = re.sub(r"-\s+", "-", " ".join(text.split()))  # undo the wrapping
-        for prefix in MODEL_PREFIXES:
+        for prefix in RUNNERS:
             assert f"{prefix}:" in text, (command, prefix)
         for name in BASELINES:
             assert name in text, (command, name)
     assert "compact:RUN_DIR" in text
-    for prefix in MODEL_PREFIXES:  # every prefix listed is one make_runner dispatches on
+    for prefix in RUNNERS:  # every prefix listed is one make_runner dispatches on
         try:
             make_runner(f"{prefix}:/nonexistent")
         except Exception as exc:  # any error but "unknown prefix"
@@ -280,9 +280,7 @@ def test_eval_without_a_training_split_says_why_and_takes_other_filters(folders,
     base = ["eval", str(test_only), "--model", "baseline:ctra"]
     res = CliRunner().invoke(main, [*base, "--out", str(tmp_path / "plain")])
     assert res.exit_code == 0, res.output
-    assert "empty: Adherent (%), Style acc. (%): no style_filters.json" in " ".join(
-        res.stdout.split()
-    )
+    assert "empty: Adherent (%): no style_filters.json" in " ".join(res.stdout.split())
     report = (tmp_path / "plain" / "report.md").read_text()
     assert "Empty columns" in report and "--style-filters" in report
     assert "Style adherence not computed" in report

@@ -256,18 +256,19 @@ def _why_empty(metrics: Mapping[str, Any], key: str) -> str:
     adh = metrics.get("adherence") or {}
     if not counts.get("samples"):
         return "the split has no samples"
-    if key in ("adherence", "nearest_accuracy"):
+    if key == "adherence":
         return adh.get("unavailable") or "no generated sample to score"
-    if key == "contrast":
-        return (
-            "no contrast case: no sample's other-style planner futures differ from the "
-            "requested one's beyond the tolerance"
-        )
+    if key in _FROM_RESPONSE and not metrics.get("command_response"):
+        return _NO_RESPONSE.strip().removeprefix("Not measured: ").rstrip(".")
     if key == "time_s":
         return "no prediction line was timed"
     if not counts.get("generated"):
         return "no sample was generated (see the failures)"
-    return "undefined for this run"
+    return "no case to compute it on"
+
+
+#: ``table_row`` columns that come from the run's ``command_response`` block.
+_FROM_RESPONSE = ("command_response", "effect_size", "identification", "score_counterfactual")
 
 
 def empty_column_notes(metrics: Mapping[str, Any]) -> list[str]:
