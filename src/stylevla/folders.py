@@ -9,8 +9,9 @@ file that only that stage writes, named by the stage's own constant: ``manifest.
 ``check_output`` one it is about to write (missing, empty, of the same kind, or of no known kind:
 fine; a file or a folder of another kind: refused). Both raise ``FolderError`` with one line
 that says what the path is and what was expected, before anything is written; nothing here
-writes. The stage modules are imported lazily and only as far as needed (training-run names
-live in modules that import torch), so a check of the right folder costs one ``stat``.
+writes. The stage modules that own the names are imported lazily and only as far as needed
+(training-run names live in modules that import torch), so a check that passes imports only the
+owner of the kind asked for; naming another kind in an error may import more.
 """
 
 from __future__ import annotations
