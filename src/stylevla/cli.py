@@ -11,6 +11,8 @@ from typing import NoReturn
 import click
 from rich.console import Console
 
+from stylevla.constants import DEFAULT_API_KEY_ENV
+
 #: Tables (Table II, separability) need ~110 columns; pipes and `make` report 80.
 console = Console(width=max(shutil.get_terminal_size((120, 24)).columns, 110))
 err = Console(stderr=True)
@@ -522,7 +524,7 @@ def export(
 @click.option("--base-url", default=None, help="OpenAI-compatible endpoint (openai: models).")
 @click.option(
     "--api-key-env",
-    default="OPENAI_API_KEY",
+    default=DEFAULT_API_KEY_ENV,
     show_default=True,
     help="Environment variable with the API key (never written anywhere).",
 )
@@ -554,6 +556,12 @@ def export(
     help="style_filters.json of another export, for an export without a training split "
     "(style adherence needs the training split's per-style Gaussians).",
 )
+@click.option(
+    "--rescore",
+    is_flag=True,
+    help="Re-parse the raw answers already in RUN_DIR (after a parser change) and score them "
+    "again; the model is asked nothing.",
+)
 def eval_cmd(
     export_dir,
     split,
@@ -573,6 +581,7 @@ def eval_cmd(
     counterfactual,
     counterfactual_limit,
     style_filters,
+    rescore,
 ) -> None:
     """Run MODEL on a split of EXPORT_DIR, then score it: metrics.json, report.md, figures/.
 
@@ -590,6 +599,9 @@ def eval_cmd(
     except ValueError as exc:
         _fail(f"--style-filters: {exc}")
     _check_split(export_dir, split)
+    if rescore:
+        _rescore(out, export_dir, split, style_filters)
+        return
     try:
         runner = runner_from_options(
             model,
@@ -660,6 +672,21 @@ def eval_cmd(
     console.print(f"report: {Path(out) / 'report.md'}")
 
 
+def _rescore(out: Path, export_dir: Path, split: str, style_filters) -> None:
+    """``eval --rescore``: re-parse RUN_DIR's raw answers and evaluate again."""
+    from stylevla.eval.evaluate import evaluate_run
+    from stylevla.eval.run import PREDICTIONS_NAME, rescore_predictions
+
+    if not (Path(out) / PREDICTIONS_NAME).is_file():
+        _fail(f"{out} has no {PREDICTIONS_NAME} to rescore; run eval without --rescore first")
+    n = rescore_predictions(out, export_dir, split)
+    metrics = evaluate_run(out, export_dir, style_filters=style_filters)
+    console.print(
+        f"{n} answers re-parsed (nothing asked) · Score {metrics['overall']['score']:.3f} · "
+        f"report: {Path(out) / 'report.md'}"
+    )
+
+
 def _check_split(export_dir: Path, split: str) -> None:
     """Stop with one line when ``split`` of the export is missing or empty (before any write)."""
     from stylevla.eval.samples import load_samples
@@ -699,7 +726,7 @@ def _fmt(x, digits: int = 2) -> str:
     help="Needed by baseline:ground-truth.",
 )
 @click.option("--base-url", default=None)
-@click.option("--api-key-env", default="OPENAI_API_KEY", show_default=True)
+@click.option("--api-key-env", default=DEFAULT_API_KEY_ENV, show_default=True)
 @click.option("--max-tokens", type=click.IntRange(1), default=None)
 @click.option("--device", default=None)
 @click.option("--dtype", default=None)
@@ -925,7 +952,7 @@ def prompt() -> None:
 )
 @click.option(
     "--api-key-env",
-    default="OPENAI_API_KEY",
+    default=DEFAULT_API_KEY_ENV,
     show_default=True,
     help="Environment variable holding the API key (never written anywhere).",
 )

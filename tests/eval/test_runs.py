@@ -221,6 +221,30 @@ def test_rescore_uses_the_raw_text(export_dir, samples, tmp_path):
     assert all(preds[r["id"]]["ok"] for r in recs[1:])
 
 
+def test_eval_rescore_reparses_without_asking(export_dir, samples, tmp_path):
+    import subprocess
+    import sys
+
+    run_dir = tmp_path / "run"
+    run_predictions(export_dir, "test", make_runner("baseline:ground-truth"), run_dir)
+    path = run_dir / "predictions.jsonl"
+    recs = [json.loads(line) for line in path.read_text().splitlines()]
+    for rec in recs:  # as if an older parser had refused every answer
+        rec.update(ok=False, states=None, failure="wrong_schema")
+    path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    cmd = [sys.executable, "-m", "stylevla", "eval", str(export_dir), "--split", "test",
+           "--model", "baseline:ground-truth", "--out", str(run_dir), "--rescore"]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert f"{len(recs)} answers re-parsed" in res.stdout
+    assert all(r["ok"] for r in load_predictions(run_dir).values())
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["overall"]["generation_rate"] == 1.0
+    missing = subprocess.run([*cmd[:-3], "--out", str(tmp_path / "none"), "--rescore"],
+                             capture_output=True, text=True)  # fmt: skip
+    assert missing.returncode == 2 and "nothing" not in missing.stdout
+
+
 # --------------------------------------------------------------------------- serving
 def test_served_baseline_matches_in_process(export_dir, samples, tmp_path, monkeypatch):
     import httpx

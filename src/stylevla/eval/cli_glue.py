@@ -12,6 +12,7 @@ import os
 
 from stylevla.eval.runners import make_runner
 from stylevla.eval.runners.base import DEFAULT_API_KEY_ENV, Runner
+from stylevla.extras import require
 
 
 def runner_from_options(
@@ -92,7 +93,8 @@ def main_serve(
 ) -> None:
     """Serve MODEL on ``host:port`` (``/v1/chat/completions``, ``/v1/models``) until stopped;
     ``max_body_bytes`` / ``max_image_pixels`` default to ``eval.serve``'s limits."""
-    import uvicorn
+    require("fastapi")  # the [serve] extra: one line saying so when it is missing
+    uvicorn = require("uvicorn")
 
     from stylevla.eval.serve import MAX_BODY_BYTES, MAX_IMAGE_PIXELS, create_app
 

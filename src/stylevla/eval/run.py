@@ -9,7 +9,7 @@ than once, the last line wins (``load_predictions``). ``seconds`` is the wall ti
 runner's ``predict`` call, the same for every runner (retries and rate-limit waits included).
 ``meta.json`` records the model, its settings (never a secret: known secret values are also
 redacted from every error text), the export, split, horizon and package versions.
-``rescore_predictions`` re-parses the raw texts without asking the model.
+``rescore_predictions`` re-parses the raw texts without asking the model (``stylevla eval --rescore``).
 
 Counterfactual queries (``eval.counterfactual``): with ``counterfactual`` other than ``none``,
 each queried state is also asked with the other styles' commands; those lines (id

@@ -19,7 +19,6 @@ image's pixel count is read from its header before the runner sees the request, 
 from __future__ import annotations
 
 import json
-import os
 import time
 import uuid
 from typing import Any
@@ -157,18 +156,3 @@ def create_app(
         }
 
     return app
-
-
-def serve(
-    model_spec: str,
-    host: str = "127.0.0.1",
-    port: int = 8000,
-    export_dir: str | os.PathLike[str] | None = None,
-    **options: Any,
-) -> None:
-    """Build the runner for ``model_spec`` and serve it with uvicorn until interrupted;
-    ``options`` as for ``cli_glue.main_serve`` (base_url, api_key_env, max_tokens, device, dtype,
-    max_body_bytes, max_image_pixels)."""
-    from stylevla.eval.cli_glue import main_serve
-
-    main_serve(model_spec, host, port, export_dir, **options)

@@ -21,11 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from stylevla.constants import DEFAULT_API_KEY_ENV
 from stylevla.eval.samples import EvalSample
 from stylevla.export.prompt_parse import strip_image_token
-
-#: Env var that holds the API key of ``openai:`` models unless told otherwise.
-DEFAULT_API_KEY_ENV = "OPENAI_API_KEY"
 
 
 class Runner(ABC):
