@@ -177,6 +177,9 @@ def test_a_command_blind_answer_scores_zero_and_failures_disagree():
     blind = np.repeat(gt_f[:, :1], 2, axis=1)  # the same answer to both commands: ties
     tied = command_response(blind, gt_f, both, styles=STYLES[:2])
     assert tied["pooled"]["rate"] == 0.0 and tied["pooled"]["effect_size"] == 0.0
+    noisy = blind + np.array([0.0, 1e-3])[None, :, None] * np.sign(gt_f[:, 1:] - gt_f[:, :1])
+    wobble = command_response(noisy, gt_f, both, styles=STYLES[:2])  # right sign, noise size
+    assert wobble["pooled"]["rate"] == 0.0 and wobble["pooled"]["rate_any_difference"] == 1.0
     failed = command_response(gt_f, gt_f, np.array([[True, False]]), styles=STYLES[:2])
     assert failed["pooled"]["rate"] == 0.0 and failed["pooled"]["cases"] == len(FEATURES)
     assert failed["pooled"]["cases_answered"] == 0
@@ -185,7 +188,12 @@ def test_a_command_blind_answer_scores_zero_and_failures_disagree():
 
 
 def test_tolerances_sit_above_the_answer_rounding():
-    assert TOLERANCE["mean_speed"] > 0.005 and TOLERANCE["rms_jerk"] > 2 * 0.02
+    from stylevla.eval.command_response import MARGIN
+
+    rounding = {"mean_speed": 0.005, "rms_acceleration": 0.005, "rms_jerk": 0.02,
+                "min_clearance": 0.0071, "lateral_offset": 0.005}  # fmt: skip
+    for f, r in rounding.items():  # two rounded answers keep a difference beyond the margin
+        assert TOLERANCE[f] - 2 * r > MARGIN * TOLERANCE[f], f
     assert min(TOLERANCE.values()) > 0.01 and DISTINCT_ADE_M > 0.01
 
 

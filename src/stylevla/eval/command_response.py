@@ -15,7 +15,11 @@ style j's command on state s (``eval.counterfactual``). Numbers:
   differ on f), the share of cases with ``sign(f(pred_j) − f(pred_k)) == sign(f(gt_j) −
   f(gt_k))``. A tie is a disagreement and so is a failed answer of either command, so a model
   whose answer does not depend on the command scores exactly 0, the planner's futures exactly 1.
-  Per feature, per style pair and pooled.
+  A tie is any answer difference within ``MARGIN`` × the feature's tolerance: a model whose
+  answers move with the wording only by noise (measured: a compact model's answers differ by a
+  few hundredths in random directions) would otherwise agree in about half of the cases that
+  are not exact ties, while following no command. ``rate_any_difference`` keeps the bare sign
+  test (no margin) for comparison. Per feature, per style pair and pooled.
 - **Effect size**: per feature, the least-squares slope through the origin of the predicted
   differences on the planner's, over the cases whose two answers parsed (1 = moves as much as the
   planner, 0 = ignores the command); pooled = the mean of the features' slopes.
@@ -27,9 +31,10 @@ style j's command on state s (``eval.counterfactual``). Numbers:
   the ceiling) and the rollout-style reader (answers every command with the future of the style
   that produced the state: a perfect history reader) run through the same functions.
 
-Tolerances sit above the answer format's rounding (2 decimals: ≤ 0.005 m/s on a mean speed,
-≤ 0.02 m/s³ on an RMS jerk of 2 Hz differences, ≤ 0.007 m on a distance), so an exact answer
-written as text keeps every sign.
+Tolerances sit well above the answer format's rounding (2 decimals: ≤ 0.005 m/s on a mean
+speed, ≤ 0.005 m/s² on an RMS acceleration, ≤ 0.02 m/s³ on an RMS jerk of 2 Hz differences,
+≤ 0.007 m on a distance), so the difference of two exact answers written as text moves by at most
+a quarter of its tolerance and keeps its sign beyond the margin.
 """
 
 from __future__ import annotations
@@ -55,10 +60,14 @@ FEATURES: tuple[str, ...] = (
 TOLERANCE: dict[str, float] = {
     "mean_speed": 0.1,
     "rms_acceleration": 0.05,
-    "rms_jerk": 0.05,
+    "rms_jerk": 0.1,
     "min_clearance": 0.1,
     "lateral_offset": 0.1,
 }
+#: An answer difference counts only beyond this fraction of the feature's tolerance (a smaller
+#: one is a tie). At ½ an exact answer written with the answer format's decimals keeps every
+#: sign: its rounding moves a difference by at most a quarter of the tolerance.
+MARGIN = 0.5
 
 
 def style_pairs(k: int = len(STYLES)) -> list[tuple[int, int]]:
@@ -184,7 +193,8 @@ def command_response(
     both = np.broadcast_to(both, dg.shape)
     with np.errstate(invalid="ignore"):
         cases = np.isfinite(dg) & (np.abs(dg) > tol_arr)
-        agree = cases & both & (np.sign(dp) == np.sign(dg))
+        same_sign = cases & both & (np.sign(dp) == np.sign(dg))
+        agree = same_sign & (np.abs(dp) > MARGIN * tol_arr)
     slope_ok = cases & both & np.isfinite(dp)
     feats: dict[str, Any] = {}
     slopes = []
@@ -197,6 +207,8 @@ def command_response(
             slopes.append(block["effect_size"])
     pooled = case_summary(cases, agree, both)
     pooled["effect_size"] = float(np.mean(slopes)) if slopes else float("nan")
+    n_cases = int(cases.sum())
+    pooled["rate_any_difference"] = int(same_sign.sum()) / n_cases if n_cases else float("nan")
     return {
         "features": feats,
         "pairs": {
@@ -205,6 +217,7 @@ def command_response(
         },
         "pooled": pooled,
         "tolerance": {f: float(t) for f, t in zip(FEATURES, tol_arr, strict=True)},
+        "margin": MARGIN,
     }
 
 

@@ -223,6 +223,10 @@ def _response_md(metrics: Mapping[str, Any]) -> str:
         response_table(
             [(str(metrics.get("model")), response_row(model)), *reference_rows(response)]
         ),
+        "Without the half-tolerance margin (any answer difference of the right sign counts): "
+        f"{_fmt('r', '{:.1f}', (model.get('pooled') or {}).get('rate_any_difference'), {'r'})} %"
+        " — a command-blind model with noisy answers gets about half of the non-tied cases "
+        "there.\n",
         "Per style pair (pooled over the features; cases where the planner's two futures "
         "differ):\n",
         "| pair | cases | agree | rate (%) | rate over answered (%) |",
