@@ -130,6 +130,13 @@ def main() -> None:
     """StyleVLA: style-aware driving trajectories from CommonRoad scenarios to VLM benchmarks."""
 
 
+def _build_limits() -> tuple[float, float]:
+    """``build``'s default time limit per scenario [s] and memory cap per worker [GiB]."""
+    from stylevla.dataset.build import DEFAULT_MEMORY_CAP_GIB, DEFAULT_TIME_LIMIT_S
+
+    return DEFAULT_TIME_LIMIT_S, DEFAULT_MEMORY_CAP_GIB
+
+
 @main.command()
 @click.argument("scenarios", nargs=-1, required=True)
 @click.option(
@@ -163,7 +170,7 @@ def main() -> None:
     "--workers",
     type=click.IntRange(0, 512),
     default=None,
-    help="Worker processes (default: CPU count; 0 runs in this process).",
+    help="Worker processes (default: CPU count; 0 runs in this process, without the limits).",
 )
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
 @click.option(
@@ -184,6 +191,22 @@ def main() -> None:
     is_flag=True,
     help="Skip the occlusion-aware cost terms (phantom risk, visibility).",
 )
+@click.option(
+    "--time-limit",
+    type=click.FloatRange(0, min_open=True),
+    default=_build_limits()[0],
+    show_default=True,
+    help="Wall-clock limit per scenario file in seconds; a scenario past it is killed and "
+    "recorded in failures.jsonl.",
+)
+@click.option(
+    "--memory-cap",
+    type=click.FloatRange(0, min_open=True),
+    default=_build_limits()[1],
+    show_default=True,
+    help="Resident memory cap per worker process in GiB; a worker above it is killed and its "
+    "scenario recorded in failures.jsonl.",
+)
 def build(
     scenarios,
     out,
@@ -196,14 +219,25 @@ def build(
     seed,
     limit,
     no_occlusion,
+    time_limit,
+    memory_cap,
 ) -> None:
     """Plan every style closed-loop on SCENARIOS and write planning instances to --out.
 
     SCENARIOS: CommonRoad XML files, folders (searched recursively), synthetic:N[:SEED] for N
-    procedural scenarios, or 'bundled' for the real scenarios shipped with StyleVLA.
+    procedural scenarios, or 'bundled' for the real scenarios shipped with StyleVLA. Files with
+    the same content or scenario id as an earlier one are planned once. SIGTERM or SIGINT stops
+    the build cleanly; rerunning the same command resumes it.
     """
-    from stylevla.dataset.build import BuildConfig, build_dataset
+    from rich.markup import escape
+
+    from stylevla.dataset.build import BuildConfig, BuildError, BuildStopped, build_dataset
+    from stylevla.dataset.store import FolderInUse
     from stylevla.styles import parse_styles
+
+    def say(target, text: str) -> None:
+        # file names and reasons are printed as they are: no markup, no :emoji: codes
+        target.print(text, emoji=False, highlight=False)
 
     try:
         style_tuple = parse_styles(styles)
@@ -218,49 +252,89 @@ def build(
     )
     workers = (os.cpu_count() or 1) if workers is None else workers
     counts = {"instances": 0}
-    with _progress(
-        "build", "scenarios · {task.fields[instances]} instances · {task.fields[rate]:.1f} inst/s"
-    ) as progress:
-        bar = progress.add_task("build", total=None, instances=0, rate=0.0)
+    bars: dict = {}
 
-        def on_progress(outcome, i, n):
-            counts["instances"] += outcome.n_instances
-            elapsed = progress.tasks[0].elapsed or 1e-9
-            progress.update(
-                bar,
-                completed=i,
-                total=n,
-                instances=counts["instances"],
-                rate=counts["instances"] / elapsed,
-            )
-            if outcome.status != "done":
-                progress.console.print(f"[yellow]skipped[/] {outcome.file}: {outcome.reason}")
-            for pp_id, reason in outcome.problem_failures:
-                progress.console.print(
-                    f"[yellow]skipped[/] {outcome.file} planning problem {pp_id}: {reason}"
-                )
+    def on_generated(i, n):
+        if "synthetic" not in bars:
+            gen = _progress("synthetic", "scenario files written")
+            gen.start()
+            bars["synthetic"] = (gen, gen.add_task("synthetic", total=n))
+        gen, task = bars["synthetic"]
+        gen.update(task, completed=i, total=n)
+        if i == n:
+            gen.stop()
+            del bars["synthetic"]
 
-        try:
-            summary = build_dataset(
-                list(scenarios),
-                out,
-                config,
-                workers=workers,
-                executor=executor,
-                ray_address=ray_address,
-                limit=limit,
-                on_progress=on_progress,
+    def on_progress(outcome, i, n):
+        if "build" not in bars:
+            progress = _progress(
+                "build",
+                "scenarios · {task.fields[instances]} instances · {task.fields[rate]:.1f} inst/s",
             )
-        except ValueError as exc:
-            err.print(f"[red]error:[/] {exc}")
-            sys.exit(2)
+            progress.start()
+            bars["build"] = (progress, progress.add_task("build", total=n, instances=0, rate=0.0))
+        progress, bar = bars["build"]
+        if outcome is None:
+            return
+        counts["instances"] += outcome.n_instances
+        elapsed = progress.tasks[0].elapsed or 1e-9
+        progress.update(
+            bar,
+            completed=i,
+            total=n,
+            instances=counts["instances"],
+            rate=counts["instances"] / elapsed,
+        )
+        if outcome.status != "done":
+            say(
+                progress.console,
+                f"[yellow]skipped[/] {escape(outcome.file)}: {escape(outcome.reason)}",
+            )
+        for pp_id, reason in outcome.problem_failures:
+            say(
+                progress.console,
+                f"[yellow]skipped[/] {escape(outcome.file)} planning problem {pp_id}: "
+                f"{escape(reason)}",
+            )
+
+    try:
+        summary = build_dataset(
+            list(scenarios),
+            out,
+            config,
+            workers=workers,
+            executor=executor,
+            ray_address=ray_address,
+            limit=limit,
+            on_progress=on_progress,
+            time_limit_s=time_limit,
+            memory_cap_gib=memory_cap,
+            on_generated=on_generated,
+        )
+    except (BuildError, FolderInUse) as exc:
+        say(err, f"[red]error:[/] {escape(str(exc))}")
+        sys.exit(2 if isinstance(exc, BuildError) else 1)
+    except BuildStopped as exc:
+        say(err, f"[yellow]{escape(str(exc))}[/]")
+        sys.exit(128 + exc.signum)
+    finally:
+        for progress, _ in bars.values():
+            progress.stop()
     rate = summary.instances / summary.seconds if summary.seconds > 0 else 0.0
-    console.print(
+    if summary.rebuilt is not None:
+        old, removed = summary.rebuilt
+        say(
+            console,
+            f"[yellow]rebuilt[/]: {escape(str(out))} was written by build version {old}; "
+            f"its {removed} shards were replanned from scratch",
+        )
+    say(
+        console,
         f"[bold]done[/]: {summary.done} scenarios planned, {summary.skipped_existing} already complete, "
-        f"{len(summary.failed)} skipped · {summary.instances} new instances in {summary.seconds:.1f} s ({rate:.1f}/s)"
+        f"{len(summary.failed)} skipped · {summary.instances} new instances in {summary.seconds:.1f} s ({rate:.1f}/s)",
     )
     for file, reason in summary.failed:
-        console.print(f"  [yellow]skipped[/] {file}: {reason}")
+        say(console, f"  [yellow]skipped[/] {escape(file)}: {escape(reason)}")
     if summary.instances_per_style:
         console.print(
             "  instances per style: "
@@ -268,7 +342,15 @@ def build(
         )
     for style, info in summary.filter_summary.items():
         console.print(f"  {style}: kept {info['kept']}/{info['n']} ({info['kept_pct']:.1f} %)")
-    console.print(f"failures: {out / 'failures.jsonl'} · stats: stylevla stats {out}")
+    say(
+        console,
+        f"failures: {escape(str(out / 'failures.jsonl'))} · stats: stylevla stats {escape(str(out))}",
+    )
+    if summary.done == 0 and summary.skipped_existing == 0:
+        say(
+            err, "[red]error:[/] no scenario could be planned (reasons above and in failures.jsonl)"
+        )
+        sys.exit(1)
 
 
 @main.command()

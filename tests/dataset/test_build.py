@@ -27,10 +27,15 @@ def _shard_bytes(data_dir: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def roads(tmp_path_factory) -> list[Path]:
     d = tmp_path_factory.mktemp("roads")
-    return [
-        write_straight_road(d / f"road_{i}.xml", heading=0.7 * i, ego_v=8.0 + i, lanes=1 + i % 3)
-        for i in range(6)
-    ]
+    paths = []
+    for i in range(6):
+        path = write_straight_road(
+            d / f"road_{i}.xml", heading=0.7 * i, ego_v=8.0 + i, lanes=1 + i % 3
+        )
+        # one scenario id each: a dataset holds every instance id once
+        path.write_text(path.read_text().replace("ZAM_Test-1_1_T-1", f"ZAM_Test-{i + 1}_1_T-1"))
+        paths.append(path)
+    return paths
 
 
 def test_broken_and_problemless_files_are_skipped_with_reasons(tmp_path, roads):
@@ -42,7 +47,8 @@ def test_broken_and_problemless_files_are_skipped_with_reasons(tmp_path, roads):
         text.index("<planningProblem"),
         text.rindex("</planningProblem>") + len("</planningProblem>"),
     )
-    (tmp_path / "in" / "empty.xml").write_text(text[:start] + text[end:])
+    empty = (text[:start] + text[end:]).replace("ZAM_Test-1_1_T-1", "ZAM_Test-2_1_T-1")
+    (tmp_path / "in" / "empty.xml").write_text(empty)
     out = tmp_path / "data"
     summary = build_dataset(
         [str(tmp_path / "in"), str(roads[0]), "missing.xml"], out, FAST, workers=0

@@ -81,3 +81,17 @@ def test_episode_ends_at_end_of_data(straight_road):
     rows, summaries = rollout_episode(ep, PlannerConfig(occlusion=False), styles=("default",))
     assert summaries[0].end_reason in {"end_of_data", "goal"}
     assert max(r["time_s"] for r in rows) < ep.last_step * 0.1 + 1e-9
+
+
+def test_history_before_the_episode_start_is_extrapolated_oldest_first(tutorial_rollout):
+    """At step 0 the history is the initial state extrapolated back, in time order."""
+    ep, rows, _ = tutorial_rollout
+    first = [r for r in rows if r["step"] == 0]
+    assert first
+    v0 = ep.initial.v
+    assert v0 > 1.0
+    for r in first:
+        t, x, y = (np.asarray(r["ego_history"])[:, k] for k in range(3))
+        assert list(t) == pytest.approx([-0.5, -0.4, -0.3, -0.2, -0.1, 0.0])
+        assert np.all(np.diff(x) > 0), "oldest (furthest back) state first"
+        assert x == pytest.approx(v0 * t, abs=1e-6) and y == pytest.approx(0.0, abs=1e-6)

@@ -1,17 +1,29 @@
 """``stylevla build``: scenarios -> closed-loop rollouts -> Parquet shards -> conformance filter.
 
 Design: one task per scenario file. A task loads the file, rolls out every planning problem for
-every style and writes the scenario's shard atomically, so a killed run never leaves a partial
-shard; the parent process alone updates the manifest and ``failures.jsonl`` after each task.
-Rerunning the same command skips scenarios the manifest lists as done. Tasks run on a local
-process pool by default or on Ray (a given cluster, or a local one) with the same function.
+every style and writes the scenario's shard as a hidden pending file; the parent process alone
+publishes a shard (rename) and records it in the manifest and ``failures.jsonl``, so whatever
+stops a build (a kill, SIGTERM, SIGINT) leaves no shard the manifest does not know. Tasks run in
+supervised worker processes (``dataset/pool.py``: a wall-clock limit and a memory cap per
+scenario, a clean stop on SIGTERM / SIGINT) or on Ray (a given cluster, or a local one) with the
+same function; ``synthetic:N`` files are generated in the same workers first. One build per
+output folder at a time (``store.build_lock``). Inputs are planned once: files with the same
+content (the shard key ends with its hash) or the same scenario id as an earlier one are skipped
+with the name of the first. Rerunning the same command skips scenarios the manifest lists as
+done; a folder written by another ``BUILD_VERSION`` is rebuilt from scratch rather than mixed.
 When every task is finished, the per-style MCD filters are fitted and written into the shards.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import gc
 import hashlib
+import itertools
+import os
+import signal
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
@@ -20,10 +32,41 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from stylevla.dataset.pool import NO_LIMITS, Limits, TaskFailed, run_supervised
 from stylevla.styles import STYLES
 
 SYNTHETIC_PREFIX = "synthetic:"
 BUNDLED = "bundled"
+
+#: Version of what a build writes for given inputs and settings, recorded in the manifest. A build
+#: on a folder of another version replans everything (old shards removed) instead of mixing.
+#: 1 (no field): the first. 2: ego history before the episode start in time order (it was
+#: stored newest first), reference path extended 20 m behind its start (rear axle outside the
+#: curvilinear frame: "outside of projection domain"), each content / scenario id planned once.
+BUILD_VERSION = 2
+#: Default wall-clock limit per scenario file [s] and memory cap per worker process [GiB]. The
+#: slowest real files of the corpus take about a minute on a loaded 2-core machine; a worker
+#: holds about 250 MB.
+DEFAULT_TIME_LIMIT_S = 600.0
+DEFAULT_MEMORY_CAP_GIB = 4.0
+
+
+class BuildError(ValueError):
+    """Arguments or a folder a build cannot start with; the message is the one-line reason and
+    nothing has been written."""
+
+
+class BuildStopped(Exception):
+    """The build was stopped by a signal; everything recorded so far is kept and resumable."""
+
+    def __init__(self, signum: int, done: int) -> None:
+        self.signum = signum
+        self.done = done
+        name = signal.Signals(signum).name
+        super().__init__(
+            f"stopped by {name}: {done} scenarios recorded this run; "
+            "rerun the same command to resume"
+        )
 
 
 @dataclass(frozen=True)
@@ -49,6 +92,8 @@ class ScenarioTask:
     key: str
     file: str
     source: str
+    sha256: str = ""
+    scenario_id: str | None = None
 
 
 @dataclass
@@ -64,12 +109,30 @@ class ScenarioOutcome:
     problem_failures: list[tuple[int, str]] = field(default_factory=list)
     reason: str = ""
     seconds: float = 0.0
+    scenario_id: str = ""
+    sha256: str = ""
 
 
-def _shard_key(path: Path) -> str:
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:10]
+def _shard_key(path: Path, digest: str) -> str:
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in path.stem)
-    return f"{safe}-{digest}"
+    return f"{safe}-{digest[:10]}"
+
+
+def _header_scenario_id(path: Path) -> str | None:
+    """The scenario id commonroad-io will give the file, read from its root tag alone (None if
+    the file does not start like CommonRoad XML)."""
+    import xml.etree.ElementTree as ET
+
+    from commonroad.scenario.scenario import ScenarioID
+
+    try:
+        for _, elem in ET.iterparse(path, events=("start",)):
+            bid = elem.get("benchmarkID")
+            version = elem.get("commonRoadVersion") or "2020a"
+            return str(ScenarioID.from_benchmark_id(bid, version)) if bid else None
+    except Exception:
+        return None
+    return None
 
 
 def bundled_scenarios() -> list[Path]:
@@ -78,76 +141,192 @@ def bundled_scenarios() -> list[Path]:
     return sorted(Path(str(p)) for p in root.iterdir() if str(p).endswith(".xml"))
 
 
+# ------------------------------------------------------------------ scenario arguments
+@dataclass(frozen=True)
+class _Files:
+    """Files of one argument, with the ``source`` label their instances get."""
+
+    paths: tuple[Path, ...]
+    source: str
+
+
+@dataclass(frozen=True)
+class _Synthetic:
+    """``synthetic:N[:SEED]``."""
+
+    spec: str
+    n: int
+    seed: int
+
+
+def parse_specs(specs: list[str], seed: int = 0) -> tuple[list, list[tuple[str, str]]]:
+    """Check the CLI scenario arguments without writing anything.
+
+    Returns the usable ones (files found, synthetic requests) in order, and (spec, reason) for
+    the rest: a missing path, a folder without ``.xml`` files, ``synthetic:`` without integers.
+    """
+    usable: list = []
+    problems: list[tuple[str, str]] = []
+    for spec in specs:
+        if spec.startswith(SYNTHETIC_PREFIX):
+            parts = spec[len(SYNTHETIC_PREFIX) :].split(":")
+            try:
+                if len(parts) > 2:
+                    raise ValueError
+                n = int(parts[0])
+                syn_seed = int(parts[1]) if len(parts) > 1 and parts[1] else seed
+                if n < 1 or syn_seed < 0:
+                    raise ValueError
+            except ValueError:
+                problems.append(
+                    (spec, "expected synthetic:N[:SEED] with integers N >= 1, SEED >= 0")
+                )
+                continue
+            usable.append(_Synthetic(spec, n, syn_seed))
+        elif spec == BUNDLED:
+            usable.append(_Files(tuple(bundled_scenarios()), "commonroad"))
+        else:
+            path = Path(spec)
+            if path.is_dir():
+                files = tuple(sorted(path.rglob("*.xml")))
+                if files:
+                    usable.append(_Files(files, "commonroad"))
+                else:
+                    problems.append((spec, "folder contains no .xml files"))
+            elif path.is_file():
+                usable.append(_Files((path,), "commonroad"))
+            else:
+                problems.append((spec, "no such file or folder"))
+    return usable, problems
+
+
+def generate_synthetic(
+    request: _Synthetic,
+    out_dir: Path,
+    workers: int = 0,
+    limits: Limits = NO_LIMITS,
+    should_stop: Callable[[], bool] = lambda: False,
+    on_generated: Callable[[int, int], None] | None = None,
+) -> tuple[list[Path], list[tuple[str, str]]]:
+    """Write the XML files of ``synthetic:N:SEED`` into ``out_dir`` in ``workers`` processes
+    (0: here); returns the files in index order and (name, reason) for scenarios that failed."""
+    from stylevla.scenarios.synth import write_synthetic_scenario
+
+    fn = functools.partial(write_synthetic_scenario, seed=request.seed, out_dir=out_dir)
+    if workers <= 0:
+        results: Iterator = ((i, fn(i)) for i in range(request.n) if not should_stop())
+    else:
+        results = run_supervised(fn, range(request.n), workers, limits, should_stop)
+    paths: dict[int, Path] = {}
+    problems = []
+    for done, (index, result) in enumerate(results, 1):
+        if isinstance(result, TaskFailed):
+            problems.append((f"{request.spec} scenario {index}", result.reason))
+        else:
+            paths[index] = Path(result)
+        if on_generated is not None:
+            on_generated(done, request.n)
+    return [paths[i] for i in sorted(paths)], problems
+
+
 def resolve_scenarios(
-    specs: list[str], data_dir: Path, seed: int = 0, limit: int | None = None
+    specs: list[str],
+    data_dir: Path,
+    seed: int = 0,
+    limit: int | None = None,
+    workers: int = 0,
+    limits: Limits = NO_LIMITS,
+    should_stop: Callable[[], bool] = lambda: False,
+    on_generated: Callable[[int, int], None] | None = None,
+    planned: dict[str, dict[str, Any]] | None = None,
 ) -> tuple[list[ScenarioTask], list[tuple[str, str]]]:
     """Turn CLI scenario arguments into tasks; unusable arguments come back as (spec, reason).
 
     ``specs``: XML files, folders (searched recursively for ``*.xml``), ``synthetic:N[:SEED]``
-    (N procedural scenarios written to ``DATA_DIR/synthetic``) or ``bundled``.
+    (N procedural scenarios written to ``DATA_DIR/synthetic`` by ``workers`` processes) or
+    ``bundled``. A file with the same content as an earlier one, or with the same content or
+    scenario id as a scenario ``planned`` lists as done (the manifest's entries), is not a task:
+    it comes back as a problem naming the first copy. Files of the same scenario id and other
+    content stay tasks (``build_dataset`` plans them one after another until one succeeds).
     """
+    usable, problems = parse_specs(specs, seed)
+    by_sha: dict[str, str] = {}
+    by_id: dict[str, str] = {}
+    own_key: dict[str, str] = {}
+    for key, entry in (planned or {}).items():
+        if entry.get("status") != "done":
+            continue
+        if entry.get("sha256"):
+            by_sha.setdefault(entry["sha256"], entry.get("file", key))
+            own_key[entry["sha256"]] = key
+        if entry.get("scenario_id"):
+            by_id.setdefault(entry["scenario_id"], entry.get("file", key))
     tasks: list[ScenarioTask] = []
-    problems: list[tuple[str, str]] = []
-    seen: set[str] = set()
 
     def add(path: Path, source: str) -> None:
         try:
-            key = _shard_key(path)
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()
         except OSError as exc:
             problems.append((str(path), f"cannot read file ({exc.strerror})"))
             return
-        if key not in seen:
-            seen.add(key)
-            tasks.append(ScenarioTask(key=key, file=str(path), source=source))
+        key = _shard_key(path, digest)
+        if own_key.get(digest) == key:  # this very file, planned before: resume skips it
+            by_sha[digest] = str(path)
+            tasks.append(ScenarioTask(key=key, file=str(path), source=source, sha256=digest))
+            return
+        if digest in by_sha:
+            problems.append(
+                (str(path), f"duplicate: same content as {by_sha[digest]} (planned once)")
+            )
+            return
+        scenario_id = _header_scenario_id(path)
+        if scenario_id is not None and scenario_id in by_id:
+            first = by_id[scenario_id]
+            where = "an earlier version of this file" if first == str(path) else first
+            problems.append((str(path), f"duplicate: scenario id {scenario_id} already in {where}"))
+            return
+        by_sha[digest] = str(path)
+        tasks.append(
+            ScenarioTask(
+                key=key, file=str(path), source=source, sha256=digest, scenario_id=scenario_id
+            )
+        )
 
-    for spec in specs:
-        if spec.startswith(SYNTHETIC_PREFIX):
-            from stylevla.scenarios.synth import write_synthetic
-
-            parts = spec[len(SYNTHETIC_PREFIX) :].split(":")
-            try:
-                n = int(parts[0])
-                syn_seed = int(parts[1]) if len(parts) > 1 and parts[1] else seed
-            except ValueError:
-                problems.append((spec, "expected synthetic:N[:SEED] with integers"))
-                continue
-            for p in write_synthetic(n, syn_seed, data_dir / "synthetic"):
-                add(Path(p), "synthetic")
-        elif spec == BUNDLED:
-            for p in bundled_scenarios():
-                add(p, "commonroad")
+    for item in usable:
+        if should_stop():
+            break
+        if isinstance(item, _Synthetic):
+            files, failed = generate_synthetic(
+                item, Path(data_dir) / "synthetic", workers, limits, should_stop, on_generated
+            )
+            problems.extend(failed)
+            for p in files:
+                add(p, "synthetic")
         else:
-            path = Path(spec)
-            if path.is_dir():
-                files = sorted(path.rglob("*.xml"))
-                if not files:
-                    problems.append((spec, "folder contains no .xml files"))
-                for p in files:
-                    add(p, "commonroad")
-            elif path.is_file():
-                add(path, "commonroad")
-            else:
-                problems.append((spec, "no such file or folder"))
+            for p in item.paths:
+                add(p, item.source)
     if limit is not None:
         tasks = tasks[:limit]
     return tasks, problems
 
 
 def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> ScenarioOutcome:
-    """Process one scenario file (runs in a worker) and write its shard; never raises."""
+    """Process one scenario file (runs in a worker) and write its pending shard; never raises
+    an ``Exception`` (a signal's ``BaseException`` passes)."""
     from stylevla.dataset.store import DatasetStore
     from stylevla.planner.frenet import PlannerConfig
     from stylevla.planner.rollout import rollout_episode
     from stylevla.scenarios.load import ScenarioError, load_episodes
 
     start = time.perf_counter()
-    outcome = ScenarioOutcome(key=task.key, file=task.file, status="failed")
+    outcome = ScenarioOutcome(key=task.key, file=task.file, status="failed", sha256=task.sha256)
     gc_was_enabled = gc.isenabled()
     gc.disable()  # the planner allocates many short-lived objects; collect once per scenario
     try:
         episodes, outcome.problem_failures = load_episodes(
             Path(task.file), source=task.source, horizon_s=config.horizon_s
         )
+        outcome.scenario_id = episodes[0].scenario_id
         planner_config = PlannerConfig(
             horizon_s=config.horizon_s, samples=config.samples, occlusion=config.occlusion
         )
@@ -156,7 +335,7 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
             ep_rows, summaries = rollout_episode(episode, planner_config, config.styles)
             rows.extend(ep_rows)
             outcome.episodes.extend(asdict(s) for s in summaries)
-        DatasetStore(data_dir).write_shard(task.key, rows)
+        DatasetStore(data_dir).write_pending_shard(task.key, rows)
         outcome.status = "done"
         outcome.n_instances = len(rows)
         outcome.instances_per_style = dict(Counter(r["style"] for r in rows))
@@ -174,28 +353,87 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
     return outcome
 
 
-# ------------------------------------------------------------------ executors
-def _run_local(
-    tasks: list[ScenarioTask], config: BuildConfig, data_dir: str, workers: int
-) -> Iterator[ScenarioOutcome]:
-    if workers <= 0:  # in this process: for debugging and profiling
-        for t in tasks:
-            yield run_scenario(t, config, data_dir)
-        return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+# ------------------------------------------------------------------ stopping on signals
+class _Interrupt(BaseException):
+    """Raised by the signal handler inside an in-process task (``workers=0``)."""
 
-    ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
-        futures = {pool.submit(run_scenario, t, config, data_dir): t for t in tasks}
-        for fut in as_completed(futures):
-            task = futures[fut]
+
+class _Stop:
+    """Set by SIGTERM / SIGINT; polled by the executors between results."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.interrupt_now = False  # an in-process task is running: raise at once
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stop: _Stop) -> Iterator[None]:
+    """Route SIGTERM and SIGINT to ``stop`` for the duration (main thread only). SIGINT is taken
+    even where the shell set it to be ignored (a background job); a second signal raises
+    ``KeyboardInterrupt`` at once."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame) -> None:
+        if stop.signum is not None:
+            raise KeyboardInterrupt
+        stop.signum = signum
+        if stop.interrupt_now:
+            raise _Interrupt
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+# ------------------------------------------------------------------ executors
+def _failed(task: ScenarioTask, reason: str) -> ScenarioOutcome:
+    return ScenarioOutcome(
+        key=task.key, file=task.file, status="failed", reason=reason, sha256=task.sha256
+    )
+
+
+def _run_local(
+    tasks: list[ScenarioTask],
+    config: BuildConfig,
+    data_dir: str,
+    workers: int,
+    limits: Limits,
+    stop: _Stop,
+) -> Iterator[ScenarioOutcome]:
+    from stylevla.dataset.store import DatasetStore
+
+    if workers <= 0:  # in this process, without limits: for debugging and profiling
+        for t in tasks:
+            if stop():
+                return
+            stop.interrupt_now = True
             try:
-                yield fut.result()
-            except Exception as exc:  # a worker that died (e.g. killed, out of memory)
-                yield ScenarioOutcome(
-                    key=task.key, file=task.file, status="failed", reason=f"worker failed: {exc!r}"
-                )
+                outcome = run_scenario(t, config, data_dir)
+            except _Interrupt:
+                return
+            finally:
+                stop.interrupt_now = False
+            yield outcome
+        return
+    store = DatasetStore(data_dir)
+    fn = functools.partial(run_scenario, config=config, data_dir=data_dir)
+    for index, result in run_supervised(
+        fn,
+        tasks,
+        workers,
+        limits,
+        should_stop=stop,
+        on_kill=lambda i, _reason: store.discard_pending(tasks[i].key),
+    ):
+        yield _failed(tasks[index], result.reason) if isinstance(result, TaskFailed) else result
 
 
 def _run_ray(
@@ -204,7 +442,11 @@ def _run_ray(
     data_dir: str,
     workers: int,
     address: str | None,
+    limits: Limits,
+    stop: _Stop,
 ) -> Iterator[ScenarioOutcome]:
+    """Ray tasks, at most ``workers`` at a time, with the wall-clock limit counted from
+    submission (a task past it is cancelled); memory is left to Ray's own memory monitor."""
     import ray
 
     started_here = not ray.is_initialized()
@@ -214,22 +456,38 @@ def _run_ray(
         else:
             ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
     remote = ray.remote(num_cpus=1, max_retries=0)(run_scenario)
+    pending: dict = {}
     try:
-        pending = {remote.remote(t, config, data_dir): t for t in tasks}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
+        queue = list(reversed(tasks))
+        started: dict = {}
+        while queue or pending:
+            while queue and len(pending) < max(1, workers):
+                t = queue.pop()
+                ref = remote.remote(t, config, data_dir)
+                pending[ref] = t
+                started[ref] = time.monotonic()
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=0.2)
+            if stop():
+                return
             for ref in done:
                 task = pending.pop(ref)
                 try:
                     yield ray.get(ref)
                 except Exception as exc:
-                    yield ScenarioOutcome(
-                        key=task.key,
-                        file=task.file,
-                        status="failed",
-                        reason=f"ray task failed: {exc!r}",
-                    )
+                    yield _failed(task, f"ray task failed: {exc!r}")
+            if limits.time_s is not None:
+                for ref, task in list(pending.items()):
+                    if time.monotonic() - started[ref] > limits.time_s:
+                        ray.cancel(ref, force=True)
+                        pending.pop(ref)
+                        yield _failed(
+                            task,
+                            f"killed: exceeded the time limit of {limits.time_s:g} s per scenario",
+                        )
     finally:
+        for ref in pending:
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
         if started_here:
             ray.shutdown()
 
@@ -246,6 +504,7 @@ class BuildSummary:
     instances_per_style: Counter = field(default_factory=Counter)
     seconds: float = 0.0
     filter_summary: dict[str, Any] = field(default_factory=dict)
+    rebuilt: tuple[int, int] | None = None  # (old build version, shards removed)
 
 
 def build_dataset(
@@ -256,50 +515,154 @@ def build_dataset(
     executor: str = "local",
     ray_address: str | None = None,
     limit: int | None = None,
-    on_progress: Callable[[ScenarioOutcome, int, int], None] | None = None,
+    on_progress: Callable[[ScenarioOutcome | None, int, int], None] | None = None,
+    time_limit_s: float | None = DEFAULT_TIME_LIMIT_S,
+    memory_cap_gib: float | None = DEFAULT_MEMORY_CAP_GIB,
+    on_generated: Callable[[int, int], None] | None = None,
 ) -> BuildSummary:
-    """Build (or resume) a dataset in ``data_dir`` from ``specs``; see the module docstring."""
-    from stylevla.dataset.conformance import apply_filter
-    from stylevla.dataset.store import DatasetStore
+    """Build (or resume) a dataset in ``data_dir`` from ``specs``; see the module docstring.
 
+    Raises ``BuildError`` (nothing written) when no argument is usable or the folder holds other
+    settings, ``store.FolderInUse`` when another build holds the folder, and ``BuildStopped``
+    after SIGTERM / SIGINT (what was recorded is kept). ``on_progress(None, 0, n)`` announces the
+    planning of ``n`` scenarios, then ``on_progress(outcome, i, n)`` follows each;
+    ``on_generated(i, n)`` follows each synthetic file written. The limits apply to every task in
+    a worker process (``workers`` >= 1); None switches one off.
+    """
+    from stylevla.dataset.conformance import apply_filter
+    from stylevla.dataset.store import DatasetStore, build_lock
+
+    if executor not in ("local", "ray"):
+        raise BuildError(f"unknown executor {executor!r}; choose local or ray")
     data_dir = Path(data_dir)
+    usable, bad = parse_specs(specs, config.seed)
+    if not usable:
+        reasons = "; ".join(f"{spec}: {reason}" for spec, reason in bad)
+        raise BuildError(f"no usable scenarios ({reasons})")
     store = DatasetStore(data_dir)
     manifest = store.load_manifest()
     previous = manifest.get("config") or {}
     if previous and previous != config.to_json():
-        raise ValueError(
+        raise BuildError(
             f"{data_dir} was built with other settings ({previous}); "
             "use a new --out folder, or the same options to resume"
         )
-    store.update_manifest(config=config.to_json())
-    tasks, problems = resolve_scenarios(specs, data_dir, seed=config.seed, limit=limit)
+    limits = Limits(
+        time_s=time_limit_s,
+        memory_bytes=None if memory_cap_gib is None else int(memory_cap_gib * 2**30),
+    )
+    stop = _Stop()
     summary = BuildSummary()
-    for spec, reason in problems:
-        store.record_failure(spec, reason)
-        summary.failed.append((spec, reason))
-    pending = [t for t in tasks if not store.scenario_done(t.key)]
-    summary.skipped_existing = len(tasks) - len(pending)
-    start = time.perf_counter()
-    if executor == "ray":
-        outcomes = _run_ray(pending, config, str(data_dir), workers, ray_address)
-    elif executor == "local":
-        outcomes = _run_local(pending, config, str(data_dir), workers)
-    else:
-        raise ValueError(f"unknown executor {executor!r}; choose local or ray")
-    for i, outcome in enumerate(outcomes, 1):
-        _record(store, outcome, summary)
-        if on_progress is not None:
-            on_progress(outcome, i, len(pending))
-    summary.seconds = time.perf_counter() - start
-    if store.read_instances(columns=["style"]).num_rows:
-        summary.filter_summary = apply_filter(data_dir, seed=config.seed)
+    with build_lock(data_dir), _stop_on_signals(stop):
+        store.discard_pending()  # what a killed build left
+        manifest = store.load_manifest()
+        old_version = manifest.get("build_version", 1 if manifest.get("config") else BUILD_VERSION)
+        if old_version != BUILD_VERSION:
+            summary.rebuilt = (old_version, store.remove_shards())
+            with contextlib.suppress(FileNotFoundError):
+                store.failures_path.unlink()
+        store.update_manifest(
+            config=config.to_json(),
+            extra={"build_version": BUILD_VERSION},
+            reset_scenarios=summary.rebuilt is not None,
+        )
+        planned = store.load_manifest()["scenarios"]
+        tasks, problems = resolve_scenarios(
+            specs,
+            data_dir,
+            seed=config.seed,
+            limit=limit,
+            workers=max(0, min(workers, os.cpu_count() or 1)),
+            limits=limits,
+            should_stop=stop,
+            on_generated=on_generated,
+            planned=planned,
+        )
+        for spec, reason in problems:
+            store.record_failure(spec, reason)
+            summary.failed.append((spec, reason))
+        pending = [t for t in tasks if not store.scenario_done(t.key)]
+        summary.skipped_existing = len(tasks) - len(pending)
+        ids = {
+            e["scenario_id"]: (k, e["file"])
+            for k, e in planned.items()
+            if e.get("status") == "done" and e.get("scenario_id")
+        }
+        start = time.perf_counter()
+        if on_progress is not None and not stop():
+            on_progress(None, 0, len(pending))
+        n_recorded = 0
+        remaining = pending
+        while remaining and not stop():
+            # one round plans the first untried file of each scenario id; a file whose id another
+            # file has planned by then is a duplicate, one whose id is still being tried waits
+            this_round, later, trying = [], [], set()
+            for t in remaining:
+                if t.scenario_id is not None and t.scenario_id in ids:
+                    first = ids[t.scenario_id][1]
+                    outcome = _failed(
+                        t, f"duplicate: scenario id {t.scenario_id} already in {first}"
+                    )
+                    outcome.scenario_id = t.scenario_id
+                    this_round.append(outcome)
+                elif t.scenario_id is not None and t.scenario_id in trying:
+                    later.append(t)
+                else:
+                    trying.add(t.scenario_id)
+                    this_round.append(t)
+            skipped = [o for o in this_round if isinstance(o, ScenarioOutcome)]
+            to_plan = [t for t in this_round if isinstance(t, ScenarioTask)]
+            if executor == "ray":
+                outcomes = _run_ray(
+                    to_plan, config, str(data_dir), workers, ray_address, limits, stop
+                )
+            else:
+                outcomes = _run_local(to_plan, config, str(data_dir), workers, limits, stop)
+            for outcome in itertools.chain(skipped, outcomes):
+                _record(store, outcome, summary, ids)
+                n_recorded += 1
+                if on_progress is not None:
+                    on_progress(outcome, n_recorded, len(pending))
+                if stop():
+                    break
+            outcomes.close()
+            remaining = later
+        summary.seconds = time.perf_counter() - start
+        if stop():
+            store.discard_pending()
+            raise BuildStopped(stop.signum, summary.done)
+        if store.read_instances(columns=["style"]).num_rows:
+            summary.filter_summary = apply_filter(data_dir, seed=config.seed)
     return summary
 
 
-def _record(store, outcome: ScenarioOutcome, summary: BuildSummary) -> None:
+def _record(
+    store, outcome: ScenarioOutcome, summary: BuildSummary, ids: dict[str, tuple[str, str]]
+) -> None:
+    """Publish a finished scenario's shard and record it (manifest, failures, summary).
+
+    ``ids``: scenario id -> (shard key, file) of the scenarios done; a second shard with the same
+    scenario id (the same instance ids) is never published.
+    """
+    if outcome.status == "done":
+        first = ids.get(outcome.scenario_id)
+        if first is not None and first[0] != outcome.key:
+            outcome.status = "failed"
+            outcome.reason = f"duplicate: scenario id {outcome.scenario_id} already in {first[1]}"
+        else:
+            try:
+                store.publish_shard(outcome.key)
+            except OSError as exc:
+                outcome.status = "failed"
+                outcome.reason = f"shard not found after planning ({exc.strerror})"
+        if outcome.status != "done":
+            store.discard_pending(outcome.key)
+            outcome.n_instances = 0
+            outcome.instances_per_style = {}
     for pp_id, reason in outcome.problem_failures:
         store.record_failure(f"{outcome.file}#planning_problem={pp_id}", reason)
     if outcome.status == "done":
+        ids[outcome.scenario_id] = (outcome.key, outcome.file)
         summary.done += 1
         summary.instances += outcome.n_instances
         summary.instances_per_style.update(outcome.instances_per_style)
@@ -315,6 +678,8 @@ def _record(store, outcome: ScenarioOutcome, summary: BuildSummary) -> None:
                 "n_instances": outcome.n_instances,
                 "episodes": outcome.episodes,
                 "reason": outcome.reason,
+                "sha256": outcome.sha256,
+                "scenario_id": outcome.scenario_id,
             },
         )
     )

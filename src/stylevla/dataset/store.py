@@ -11,7 +11,13 @@ Design:
   byte-identical files;
 - the manifest and ``failures.jsonl`` are read-modify-written under an ``fcntl`` lock on a side
   file, so several processes on one machine may update them; the manifest records per scenario
-  whether it is done, which is what resuming a build reads.
+  whether it is done, which is what resuming a build reads;
+- a build writes each shard first as a hidden *pending* file (``instances/.<key>.parquet.pending``)
+  and the building process alone publishes it (rename) right before recording it in the manifest,
+  so a killed or stopped build leaves no shard the manifest does not know; leftovers of pending
+  and temporary files are removed by the next build;
+- one build at a time per folder: ``build_lock`` holds an exclusive ``fcntl`` lock on
+  ``.build.lock`` (the holder's pid inside) for the whole build and refuses a second one.
 """
 
 from __future__ import annotations
@@ -40,6 +46,8 @@ FILTER_NAME = "filter.json"
 INSTANCES_DIR = "instances"
 RENDERS_DIR = "renders"
 SHARD_SUFFIX = ".parquet"
+PENDING_SUFFIX = ".pending"
+BUILD_LOCK_NAME = ".build.lock"
 PARQUET_COMPRESSION = "zstd"
 SCENARIO_STATUSES = ("done", "failed")
 #: Distributions whose versions the manifest records (missing ones are recorded as ``None``).
@@ -102,6 +110,46 @@ def _locked(lock_path: Path) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+class FolderInUse(RuntimeError):
+    """Another process holds the build lock of a dataset folder; the message says which."""
+
+
+@contextlib.contextmanager
+def build_lock(data_dir: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold the exclusive build lock of ``data_dir`` (created if missing) or raise ``FolderInUse``.
+
+    The lock is an ``fcntl`` lock, so it is released when the holder exits in any way (also
+    SIGKILL); the pid written into the file only serves the message.
+    """
+    data_dir = Path(data_dir)
+    data_dir.mkdir(parents=True, exist_ok=True)
+    path = data_dir / BUILD_LOCK_NAME
+    fh = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - held for the whole build
+    try:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "unknown"
+            raise FolderInUse(
+                f"{data_dir} is in use by another build (pid {holder}); wait for it to finish "
+                "or choose another --out"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        try:
+            yield
+        finally:
+            fh.seek(0)
+            fh.truncate()
+            fh.flush()
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+    finally:
+        fh.close()
 
 
 # --------------------------------------------------------------------------- parquet
@@ -169,6 +217,57 @@ class DatasetStore:
         """Write an Arrow table (cast to ``INSTANCE_SCHEMA``) as shard ``key``, atomically."""
         return atomic_write_bytes(self.shard_path(key), table_to_parquet_bytes(table))
 
+    def pending_shard_path(self, key: str) -> Path:
+        """``instances/.<key>.parquet.pending``: a shard written but not yet published."""
+        return self.instances_dir / f".{self.check_key(key)}{SHARD_SUFFIX}{PENDING_SUFFIX}"
+
+    def write_pending_shard(self, key: str, rows: list[dict[str, Any]]) -> Path:
+        """``write_shard`` into the pending path: invisible to readers until ``publish_shard``."""
+        table = pa.Table.from_pylist(list(rows), schema=INSTANCE_SCHEMA)
+        return atomic_write_bytes(self.pending_shard_path(key), table_to_parquet_bytes(table))
+
+    def publish_shard(self, key: str) -> Path:
+        """Rename pending shard ``key`` to its shard path (atomic; replaces an older shard)."""
+        path = self.shard_path(key)
+        os.replace(self.pending_shard_path(key), path)
+        _fsync_dir(self.instances_dir)
+        return path
+
+    def discard_pending(self, key: str | None = None) -> int:
+        """Remove the pending and temporary files of shard ``key`` (all shards if None).
+
+        What a killed or stopped build leaves behind; returns how many files were removed.
+        """
+        if not self.instances_dir.is_dir():
+            return 0
+        prefix = "" if key is None else f"{self.check_key(key)}{SHARD_SUFFIX}."
+        removed = 0
+        for p in self.instances_dir.iterdir():
+            name = (
+                p.name
+            )  # .<key>.parquet.pending, ..<key>.parquet.pending.*.tmp, .<key>.parquet.*.tmp
+            if (
+                name.startswith(".")
+                and name.lstrip(".").startswith(prefix)
+                and (name.endswith(PENDING_SUFFIX) or name.endswith(".tmp"))
+            ):
+                with contextlib.suppress(FileNotFoundError):
+                    p.unlink()
+                    removed += 1
+        return removed
+
+    def remove_shards(self) -> int:
+        """Delete every shard, pending file and the filter (a rebuild from scratch); returns the
+        number of shards removed."""
+        n = 0
+        for p in list(self.iter_shards()):
+            p.unlink()
+            n += 1
+        self.discard_pending()
+        with contextlib.suppress(FileNotFoundError):
+            self.filter_path.unlink()
+        return n
+
     def has_shard(self, key: str) -> bool:
         """Whether shard ``key`` exists and ends with the Parquet magic (is complete)."""
         path = self.shard_path(key)
@@ -234,16 +333,23 @@ class DatasetStore:
         config: dict[str, Any] | None = None,
         scenario: tuple[str, dict[str, Any]] | None = None,
         seed: int | None = None,
+        extra: dict[str, Any] | None = None,
+        reset_scenarios: bool = False,
     ) -> dict[str, Any]:
         """Update ``manifest.json`` atomically and return it; other keys are preserved.
 
         ``config`` replaces the recorded config and refreshes ``versions`` (``seed`` is taken
         from ``config["seed"]`` unless given). ``scenario = (key, status)`` sets that scenario's
         entry: ``status`` must be ``"done"`` or ``"failed"``; ``file``, ``n_instances``,
-        ``episodes`` and ``reason`` default to ``""``, 0, ``[]`` and ``""``.
+        ``episodes`` and ``reason`` default to ``""``, 0, ``[]`` and ``""``. ``extra``: further
+        top-level keys to set (e.g. ``build_version``); ``reset_scenarios`` empties the entries.
         """
         with _locked(self._lock_path):
             manifest = self.load_manifest()
+            if reset_scenarios:
+                manifest["scenarios"] = {}
+            if extra:
+                manifest.update(extra)
             if config is not None:
                 manifest["config"] = config
                 manifest["versions"] = package_versions()

@@ -95,20 +95,19 @@ def _history_rows(track: _Track, state: EgoState) -> list[list[float]]:
     xy, heading = _ego_frame(state)
     past = [*track.executed, state][-HISTORY_STEPS:]
     first = past[0]
-    while len(past) < HISTORY_STEPS:
-        k = HISTORY_STEPS - len(past)
-        back = k * PLANNER_DT
-        past = [
-            EgoState(
-                time_step=first.time_step - k,
-                x=first.x - first.v * back * math.cos(first.heading),
-                y=first.y - first.v * back * math.sin(first.heading),
-                heading=first.heading,
-                v=first.v,
-                a=0.0,
-            ),
-            *past,
-        ]
+    # k steps before the first known state, oldest first (k = n_pad ... 1)
+    padding = [
+        EgoState(
+            time_step=first.time_step - k,
+            x=first.x - first.v * k * PLANNER_DT * math.cos(first.heading),
+            y=first.y - first.v * k * PLANNER_DT * math.sin(first.heading),
+            heading=first.heading,
+            v=first.v,
+            a=0.0,
+        )
+        for k in range(HISTORY_STEPS - len(past), 0, -1)
+    ]
+    past = [*padding, *past]
     rows = []
     for i, s in enumerate(past):
         t = (i - (HISTORY_STEPS - 1)) * PLANNER_DT

@@ -33,6 +33,19 @@ DEFAULT_DURATION_S = 20.0
 #: Spacing of reference-path points: frenetix's cost grows with the points of its frame, and 1 m
 #: keeps curvature of roundabout-sized curves accurate (0.5 m doubled the planning time).
 REF_SPACING = 1.0
+#: Straight extension of the reference path behind its start. commonroad-route-planner starts the
+#: path at the ego's position, but frenetix projects the rear axle (1.4 m behind the centre) into
+#: the curvilinear frame, and a path starting less than that behind the ego is "outside of
+#: projection domain"; the planner's crop keeps 15 m behind the ego.
+REF_BEHIND_M = 20.0
+
+
+#: Largest absolute coordinate accepted [m]: UTM northings stay below 1e7 m.
+MAX_COORDINATE_M = 1e7
+#: Largest extent (bounding-box diagonal) of a lanelet network accepted [m]. The largest map of
+#: the real corpus spans 6.5 km; one misplaced point (x = 1e6) makes the route planner resample a
+#: thousand-kilometre polyline at 1 m for minutes with gigabytes of memory.
+MAX_MAP_EXTENT_M = 50_000.0
 
 
 class ScenarioError(Exception):
@@ -390,17 +403,25 @@ def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.column_stack([np.interp(grid, s, pts[:, 0]), np.interp(grid, s, pts[:, 1])])
 
 
-def extend_polyline(points: np.ndarray, length: float, spacing: float) -> np.ndarray:
-    """Straight extension of a polyline past its end by ``length`` along the final direction."""
+def extend_polyline(
+    points: np.ndarray, length: float, spacing: float, behind: float = 0.0
+) -> np.ndarray:
+    """Straight extensions of a polyline: ``length`` past its end along the final direction and
+    ``behind`` before its start against the first direction."""
     d = points[-1] - points[-2]
     d = d / np.linalg.norm(d)
     n = int(math.ceil(length / spacing))
     extra = points[-1] + np.outer(np.arange(1, n + 1) * spacing, d)
-    return np.vstack([points, extra])
+    d0 = points[1] - points[0]
+    d0 = d0 / np.linalg.norm(d0)
+    n0 = int(math.ceil(behind / spacing))
+    before = points[0] - np.outer(np.arange(n0, 0, -1) * spacing, d0)
+    return np.vstack([before, points, extra])
 
 
 def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: float) -> np.ndarray:
-    """Route to the goal from commonroad-route-planner, resampled to 1 m, extended past the goal."""
+    """Route to the goal from commonroad-route-planner, resampled to 1 m, extended straight past
+    the goal by ``extension_m`` and behind the start by ``REF_BEHIND_M``."""
     from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
     from commonroad_route_planner.route_planner import RoutePlanner
 
@@ -420,7 +441,7 @@ def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: fl
     path = resample_polyline(np.asarray(ref.reference_path), spacing=REF_SPACING)
     if len(path) < 4:
         raise ScenarioError("reference path to the goal is shorter than 3 m")
-    return extend_polyline(path, extension_m, spacing=REF_SPACING)
+    return extend_polyline(path, extension_m, spacing=REF_SPACING, behind=REF_BEHIND_M)
 
 
 def _initial_state(scenario: Scenario, problem: PlanningProblem) -> EgoState:
@@ -460,6 +481,73 @@ def read_file(path: Path) -> tuple[Scenario, object]:
         raise ScenarioError(f"cannot read CommonRoad XML ({type(exc).__name__}: {msg})") from exc
 
 
+def _check_points(what: str, points: np.ndarray) -> None:
+    """Raise ``ScenarioError`` for a non-finite or absurdly large coordinate in ``points``."""
+    pts = np.asarray(points, dtype=float)
+    bad = ~np.isfinite(pts)
+    if bad.any():
+        raise ScenarioError(f"{what}: coordinate is not finite ({pts[bad][0]})")
+    if pts.size and np.abs(pts).max() > MAX_COORDINATE_M:
+        raise ScenarioError(
+            f"{what}: coordinate {np.abs(pts).max():.3g} m is beyond ±{MAX_COORDINATE_M:.0e} m"
+        )
+
+
+def _shape_points(shape) -> np.ndarray:
+    """Points of a position: an exact one, a polygon's vertices, other shapes' centres."""
+    if isinstance(shape, np.ndarray):
+        return shape.astype(float).reshape(-1, 2)
+    if isinstance(shape, ShapeGroup):
+        return np.vstack([_shape_points(s) for s in shape.shapes] or [np.zeros((0, 2))])
+    if isinstance(shape, Polygon):
+        return np.asarray(shape.vertices, dtype=float)
+    if isinstance(shape, Shape):
+        return np.asarray(shape.center, dtype=float).reshape(1, 2)
+    return np.zeros((0, 2))
+
+
+def check_coordinates(scenario: Scenario, problems) -> None:
+    """Reject files with coordinates that are not finite or absurdly large, with a reason.
+
+    Lanelet bounds, obstacle positions and the planning problems' initial states and goal
+    shapes are checked, and the lanelet network must span at most ``MAX_MAP_EXTENT_M``.
+    """
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for ll in scenario.lanelet_network.lanelets:
+        pts = np.vstack([ll.left_vertices, ll.right_vertices, ll.center_vertices])
+        _check_points(f"lanelet {ll.lanelet_id}", pts)
+        lo, hi = np.minimum(lo, pts.min(axis=0)), np.maximum(hi, pts.max(axis=0))
+    if np.all(np.isfinite(lo)):
+        extent = float(np.hypot(*(hi - lo)))
+        if extent > MAX_MAP_EXTENT_M:
+            raise ScenarioError(
+                f"lanelet network spans {extent / 1000:.3g} km (more than "
+                f"{MAX_MAP_EXTENT_M / 1000:g} km): a misplaced point?"
+            )
+    for obs in [*scenario.dynamic_obstacles, *scenario.static_obstacles]:
+        states = [obs.initial_state]
+        prediction = getattr(obs, "prediction", None)
+        if prediction is not None and hasattr(prediction, "trajectory"):
+            states += list(prediction.trajectory.state_list)
+        pos = [_centre(getattr(st, "position", None)) for st in states]
+        pts = np.array([p for p in pos if p is not None], dtype=float).reshape(-1, 2)
+        _check_points(f"obstacle {obs.obstacle_id}", pts)
+    pp_dict = getattr(problems, "planning_problem_dict", {}) or {}
+    for pp_id, problem in pp_dict.items():
+        st = problem.initial_state
+        values = [getattr(st, "orientation", 0.0), getattr(st, "velocity", 0.0)]
+        _check_points(f"planning problem {pp_id}", _shape_points(st.position))
+        for v in values:
+            c = _centre(v)
+            if c is not None and not np.all(np.isfinite(c)):
+                raise ScenarioError(f"planning problem {pp_id}: initial state is not finite")
+        for goal_state in problem.goal.state_list:
+            _check_points(
+                f"planning problem {pp_id} goal",
+                _shape_points(getattr(goal_state, "position", None)),
+            )
+
+
 def load_episodes(
     path: Path, source: str = "commonroad", horizon_s: float = 3.0, v_max: float = 40.0
 ) -> tuple[list[Episode], list[tuple[int, str]]]:
@@ -470,6 +558,7 @@ def load_episodes(
     """
     path = Path(path)
     scenario, problems = read_file(path)
+    check_coordinates(scenario, problems)
     pp_dict = getattr(problems, "planning_problem_dict", {}) or {}
     if not pp_dict:
         raise ScenarioError("file has no planning problem")

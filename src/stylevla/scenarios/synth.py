@@ -58,6 +58,7 @@ __all__ = [
     "SYNTHETIC_KINDS",
     "synthetic_scenario",
     "write_synthetic",
+    "write_synthetic_scenario",
 ]
 
 SYNTHETIC_KINDS: tuple[str, ...] = (
@@ -1809,22 +1810,26 @@ def _xml_bytes(scenario: Scenario, problems: PlanningProblemSet) -> bytes:
     return re.sub(rb'date="[0-9-]+"', b'date="' + _XML_DATE + b'"', data, count=1)
 
 
-def write_synthetic(n: int, seed: int, out_dir: Path) -> list[Path]:
-    """Write scenarios ``0 .. n-1`` of set ``seed`` as ``{scenario_id}.xml`` into ``out_dir``.
+def write_synthetic_scenario(index: int, seed: int, out_dir: Path) -> Path:
+    """Write scenario ``index`` of set ``seed`` as ``{scenario_id}.xml`` into ``out_dir``.
 
-    Files are byte-identical for the same (n, seed); a file that already holds exactly these bytes
-    is left alone, anything else is replaced atomically (temporary file, then rename).
+    The file is byte-identical for the same (index, seed); a file that already holds exactly these
+    bytes is left alone, anything else is replaced atomically (temporary file, then rename).
+    Module-level so that a process pool can run it (``build`` generates in its workers).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for index in range(n):
-        scenario, problems = synthetic_scenario(index, seed)
-        data = _xml_bytes(scenario, problems)
-        target = out_dir / f"{scenario.scenario_id}.xml"
-        if not (target.is_file() and target.read_bytes() == data):
-            tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-            tmp.write_bytes(data)
-            os.replace(tmp, target)
-        paths.append(target)
-    return paths
+    scenario, problems = synthetic_scenario(index, seed)
+    data = _xml_bytes(scenario, problems)
+    target = out_dir / f"{scenario.scenario_id}.xml"
+    if not (target.is_file() and target.read_bytes() == data):
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, target)
+    return target
+
+
+def write_synthetic(n: int, seed: int, out_dir: Path) -> list[Path]:
+    """Write scenarios ``0 .. n-1`` of set ``seed`` into ``out_dir``, one after another, in this
+    process (``write_synthetic_scenario`` for each)."""
+    return [write_synthetic_scenario(index, seed, out_dir) for index in range(n)]

@@ -1,0 +1,213 @@
+"""Supervised worker processes: a wall-clock limit and a memory cap per task, and a clean stop.
+
+Design: ``concurrent.futures`` cannot kill one task of a pool (killing a worker breaks the whole
+pool), so the parent runs its own workers. Each is a spawned process that reads tasks from a pipe,
+runs ``fn(item)`` and sends the result back. The parent waits on all pipes and process sentinels
+with a short timeout; between waits it checks every busy worker's elapsed time and resident
+memory (``/proc/<pid>/statm``), kills (SIGKILL) a worker over either limit, reports its task as a
+``TaskFailed`` with the reason and starts a fresh worker. A worker that dies on its own is
+reported the same way. Workers ignore SIGINT and SIGTERM (a Ctrl-C reaches the whole process
+group; the parent decides) and die with the parent (``PR_SET_PDEATHSIG`` on Linux, elsewhere at
+their next read of the pipe). When ``should_stop()`` turns true the parent kills every worker and
+returns: results not yet yielded are dropped, so a caller has recorded exactly what it received.
+Memory is polled, not limited by the kernel (``RLIMIT_AS`` counts reserved address space, which
+numpy and thread arenas make several times the resident size): a worker may overshoot the cap by
+what it allocates in one polling interval.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import multiprocessing as mp
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+#: Seconds between checks of the workers' time and memory (and of ``should_stop``).
+POLL_S = 0.2
+_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per-task limits; None switches one off."""
+
+    time_s: float | None = None
+    memory_bytes: int | None = None
+
+
+NO_LIMITS = Limits()
+
+
+@dataclass(frozen=True)
+class TaskFailed:
+    """A task that produced no result: killed over a limit, its worker died, or ``fn`` raised."""
+
+    reason: str
+
+
+def rss_bytes(pid: int) -> int | None:
+    """Resident memory of process ``pid`` (None where it cannot be read)."""
+    try:
+        with open(f"/proc/{pid}/statm", "rb") as fh:
+            return int(fh.read().split()[1]) * _PAGE
+    except (OSError, ValueError, IndexError):
+        pass
+    try:  # not Linux
+        import psutil
+
+        return int(psutil.Process(pid).memory_info().rss)
+    except Exception:
+        return None
+
+
+def format_bytes(n: float) -> str:
+    """``n`` bytes as GiB or MiB with one decimal."""
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGKILL this process when its parent exits (best effort elsewhere)."""
+    if not sys.platform.startswith("linux"):
+        return
+    with contextlib.suppress(Exception):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _worker_main(conn: Connection, fn: Callable[[Any], Any], parent_pid: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _die_with_parent()
+    if os.getppid() != parent_pid:  # the parent died before the death signal was armed
+        return
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        index, item = msg
+        try:
+            result = fn(item)
+        except BaseException as exc:  # report, never take the worker down silently
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            result = TaskFailed(f"unexpected {type(exc).__name__}: {first}")
+        try:
+            conn.send((index, result))
+        except (BrokenPipeError, OSError):
+            return
+
+
+class _Worker:
+    def __init__(self, ctx, fn: Callable[[Any], Any]) -> None:
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.process = ctx.Process(target=_worker_main, args=(child, fn, os.getpid()), daemon=True)
+        self.process.start()
+        child.close()
+        self.task: int | None = None
+        self.started = 0.0
+
+    def give(self, index: int, item: Any) -> None:
+        self.task, self.started = index, time.monotonic()
+        self.conn.send((index, item))
+
+    def kill(self) -> None:
+        with contextlib.suppress(Exception):
+            self.process.kill()
+        self.process.join(timeout=5)
+        with contextlib.suppress(Exception):
+            self.conn.close()
+
+
+def _exit_reason(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"worker died ({signal.Signals(-code).name})"
+        except ValueError:
+            return f"worker died (signal {-code})"
+    return f"worker died (exit code {code})"
+
+
+def run_supervised(
+    fn: Callable[[Any], Any],
+    items: Iterable[Any],
+    workers: int,
+    limits: Limits = NO_LIMITS,
+    should_stop: Callable[[], bool] = lambda: False,
+    on_kill: Callable[[int, str], None] | None = None,
+) -> Iterator[tuple[int, Any]]:
+    """Run ``fn`` on every item in ``workers`` spawned processes; yield ``(index, result)``.
+
+    ``result`` is ``fn(item)`` or a ``TaskFailed``. Results come in completion order. ``fn`` and
+    the items must be picklable (a module-level function or a ``functools.partial`` of one).
+    ``on_kill(index, reason)`` runs in the parent after a worker was killed or died, before the
+    failure is yielded (e.g. to remove what the task left half-written). Returns early, with every
+    worker killed, once ``should_stop()`` is true.
+    """
+    todo = list(enumerate(items))
+    todo.reverse()  # pop() from the end gives the items in order
+    if not todo:
+        return
+    ctx = mp.get_context("spawn")
+    pool = [_Worker(ctx, fn) for _ in range(max(1, min(workers, len(todo))))]
+    try:
+        while todo or any(w.task is not None for w in pool):
+            if should_stop():
+                return
+            for w in pool:
+                if w.task is None and todo:
+                    w.give(*todo.pop())
+            busy = [w for w in pool if w.task is not None]
+            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], POLL_S)
+            if should_stop():
+                return
+            for i, w in enumerate(pool):
+                if w.task is None:
+                    continue
+                reason = None
+                if w.conn in ready:
+                    try:
+                        index, result = w.conn.recv()
+                    except (EOFError, OSError):
+                        reason = _exit_reason(w.process.exitcode)
+                    else:
+                        w.task = None
+                        yield index, result
+                        continue
+                elif w.process.sentinel in ready or not w.process.is_alive():
+                    w.process.join(timeout=1)
+                    reason = _exit_reason(w.process.exitcode)
+                else:
+                    reason = _over_limit(w, limits)
+                if reason is None:
+                    continue
+                index = w.task
+                w.kill()
+                pool[i] = _Worker(ctx, fn)
+                if on_kill is not None:
+                    on_kill(index, reason)
+                yield index, TaskFailed(reason)
+    finally:
+        for w in pool:
+            w.kill()
+
+
+def _over_limit(w: _Worker, limits: Limits) -> str | None:
+    if limits.time_s is not None and time.monotonic() - w.started > limits.time_s:
+        return f"killed: exceeded the time limit of {limits.time_s:g} s per scenario"
+    if limits.memory_bytes is not None:
+        rss = rss_bytes(w.process.pid)
+        if rss is not None and rss > limits.memory_bytes:
+            return (
+                f"killed: worker memory {format_bytes(rss)} exceeded the cap of "
+                f"{format_bytes(limits.memory_bytes)}"
+            )
+    return None
