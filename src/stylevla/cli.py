@@ -237,7 +237,7 @@ def build(
 
     def say(target, text: str) -> None:
         # file names and reasons are printed as they are: no markup, no :emoji: codes
-        target.print(text, emoji=False, highlight=False)
+        target.print(text, emoji=False, highlight=False, soft_wrap=True)
 
     try:
         style_tuple = parse_styles(styles)

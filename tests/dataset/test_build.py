@@ -128,3 +128,231 @@ def test_resolve_expands_folders_and_bundled(tmp_path, roads):
     tasks, problems = resolve_scenarios([str(roads[0].parent), "bundled"], tmp_path)
     assert len(tasks) == len(roads) + len(SHARED_SCENARIOS) and not problems
     assert len({t.key for t in tasks}) == len(tasks)
+
+
+# ------------------------------------------------------------------ planned once
+def test_content_identical_and_same_id_files_are_planned_once(tmp_path, roads):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    original = roads[1].read_text()
+    (inputs / "a_copy.xml").write_text(roads[0].read_text())  # same bytes, other name
+    # the same scenario id as roads[1] with other content: first a broken one (sorted first),
+    # then a valid one; the valid one is planned after the broken one failed, roads[1] never
+    start = original.index("<planningProblem")
+    end = original.rindex("</planningProblem>") + len("</planningProblem>")
+    (inputs / "b_broken.xml").write_text(original[:start] + original[end:])
+    (inputs / "c_other.xml").write_text(original + "<!-- an edited copy -->\n")
+    out = tmp_path / "data"
+    summary = build_dataset([str(roads[0]), str(inputs), str(roads[1])], out, FAST, workers=0)
+    reasons = dict(summary.failed)
+    assert reasons[str(inputs / "a_copy.xml")] == (
+        f"duplicate: same content as {roads[0]} (planned once)"
+    )
+    assert "no planning problem" in reasons[str(inputs / "b_broken.xml")]
+    assert reasons[str(roads[1])] == (
+        f"duplicate: scenario id ZAM_Test-2_1_T-1 already in {inputs / 'c_other.xml'}"
+    )
+    assert summary.done == 2
+    table = DatasetStore(out).read_instances(columns=["instance_id", "scenario_id"])
+    ids = table["instance_id"].to_pylist()
+    assert len(ids) == len(set(ids)) > 0
+    assert set(table["scenario_id"].to_pylist()) == {"ZAM_Test-1_1_T-1", "ZAM_Test-2_1_T-1"}
+    # a rerun in another order plans nothing again: the manifest knows both contents and ids
+    again = build_dataset([str(inputs / "a_copy.xml"), str(roads[1])], out, FAST, workers=0)
+    assert again.done == 0 and len(again.failed) == 2
+    assert DatasetStore(out).read_instances(columns=["instance_id"]).num_rows == len(ids)
+
+
+def test_a_folder_of_an_older_build_version_is_rebuilt_not_mixed(tmp_path, roads):
+    from stylevla.dataset.build import BUILD_VERSION
+
+    fresh, old = tmp_path / "fresh", tmp_path / "old"
+    build_dataset([str(roads[0])], fresh, FAST, workers=0)
+    build_dataset([str(roads[0]), str(roads[2])], old, FAST, workers=0)
+    manifest = json.loads((old / "manifest.json").read_text())
+    assert manifest["build_version"] == BUILD_VERSION
+    del manifest["build_version"]  # what a folder of the first version holds
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    summary = build_dataset([str(roads[0])], old, FAST, workers=0)
+    assert summary.rebuilt == (1, 2) and summary.done == 1 and summary.skipped_existing == 0
+    assert _shard_bytes(old) == _shard_bytes(fresh)  # roads[2]'s old shard is gone, not mixed
+    assert json.loads((old / "manifest.json").read_text())["build_version"] == BUILD_VERSION
+
+
+# ------------------------------------------------------------------ limits
+def test_a_scenario_over_a_limit_is_killed_recorded_and_the_batch_finishes(tmp_path, roads):
+    slow = write_straight_road(tmp_path / "slow.xml", n_problems=40)  # ~20 s of planning
+    slow.write_text(slow.read_text().replace("ZAM_Test-1_1_T-1", "ZAM_Slow-1_1_T-1"))
+    out = tmp_path / "data"
+    t0 = time.monotonic()
+    summary = build_dataset(
+        [str(slow), str(roads[0])], out, FAST, workers=1, time_limit_s=6.0, memory_cap_gib=None
+    )
+    assert time.monotonic() - t0 < 60
+    assert summary.done == 1
+    assert summary.failed == [(str(slow), "killed: exceeded the time limit of 6 s per scenario")]
+    store = DatasetStore(out)
+    assert {f["file"]: f["reason"] for f in store.load_failures()} == dict(summary.failed)
+    assert len(list(store.iter_shards())) == 1
+    assert not [p for p in (out / "instances").iterdir() if p.name.startswith(".")]
+
+    capped = build_dataset(
+        [str(roads[1])], tmp_path / "capped", FAST, workers=1, memory_cap_gib=0.05
+    )
+    assert capped.done == 0 and len(capped.failed) == 1
+    assert "exceeded the cap of 51 MiB" in capped.failed[0][1]
+
+
+# ------------------------------------------------------------------ command line
+def _children(pid: int) -> list[int]:
+    """Pids of the processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def _running(pid: int) -> bool:
+    try:
+        return (
+            not (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].startswith(" Z")
+        )
+    except OSError:
+        return False
+
+
+def _recorded_exactly(out: Path) -> None:
+    """Every shard on disk is recorded as done, nothing half-written is left."""
+    manifest = json.loads((out / "manifest.json").read_text())
+    done = {k for k, e in manifest["scenarios"].items() if e["status"] == "done"}
+    shards = {p.name[: -len(".parquet")] for p in (out / "instances").glob("*.parquet")}
+    assert shards <= done
+    assert not [p.name for p in (out / "instances").iterdir() if p.name.startswith(".")]
+
+
+@pytest.mark.parametrize("spec", ["/nonexistent_dir", "synthetic:abc"])
+def test_unusable_arguments_exit_non_zero_with_one_line_and_create_nothing(tmp_path, spec):
+    out = tmp_path / "data"
+    res = subprocess.run(_cli(spec, "--out", str(out)), capture_output=True, text=True)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: no usable scenarios")
+    assert spec in lines[0] and "🔤" not in res.stderr + res.stdout
+    assert not out.exists()
+
+
+def test_skip_lines_print_names_verbatim_and_generation_shows_progress(tmp_path):
+    out = tmp_path / "data"
+    res = subprocess.run(
+        _cli(
+            "synthetic:abc",
+            "synthetic:2:4",
+            "--out",
+            str(out),
+            "--samples",
+            "16",
+            "--no-occlusion",
+            "--workers",
+            "2",
+            "--styles",
+            "default",
+            "--limit",
+            "1",
+        ),
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 0, res.stderr
+    assert "skipped synthetic:abc: expected synthetic:N[:SEED]" in res.stdout
+    assert "🔤" not in res.stdout
+    gen = [line for line in res.stdout.splitlines() if line.startswith("synthetic")]
+    assert gen and "2/2" in gen[-1]
+    assert len(list((out / "synthetic").glob("*.xml"))) == 2
+
+
+def test_generation_reports_each_file_before_planning_starts(tmp_path):
+    events: list[tuple] = []
+    build_dataset(
+        ["synthetic:3:9"],
+        tmp_path / "data",
+        BuildConfig(samples=16, occlusion=False, styles=("default",)),
+        workers=2,
+        limit=1,
+        on_generated=lambda i, n: events.append(("generated", i, n)),
+        on_progress=lambda o, i, n: events.append(("planned", i, n)),
+    )
+    assert events[:4] == [
+        ("generated", 1, 3),
+        ("generated", 2, 3),
+        ("generated", 3, 3),
+        ("planned", 0, 1),
+    ]
+
+
+def test_a_second_build_is_refused_and_sigterm_stops_the_pool_cleanly(tmp_path, roads):
+    files = [str(p) for p in roads]
+    opts = ["--samples", "100", "--no-occlusion", "--workers", "2"]
+    out = tmp_path / "data"
+    proc = subprocess.Popen(
+        _cli(*files, "--out", str(out), *opts),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    lock = out / ".build.lock"
+    deadline = time.time() + 60
+    while time.time() < deadline and not (lock.exists() and lock.read_text().strip()):
+        time.sleep(0.05)
+    second = subprocess.run(_cli(*files, "--out", str(out), *opts), capture_output=True, text=True)
+    assert second.returncode == 1
+    assert second.stderr.strip() == (
+        f"error: {out} is in use by another build (pid {proc.pid}); wait for it to finish "
+        "or choose another --out"
+    )
+    while time.time() < deadline and not list((out / "instances").glob("*.parquet")):
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    assert workers, "the pool runs"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) == 128 + signal.SIGTERM
+    assert "stopped by SIGTERM" in proc.stderr.read()
+    time.sleep(1.0)
+    assert not [p for p in workers if _running(p)], "no worker outlives the build"
+    _recorded_exactly(out)
+    n = len(list((out / "instances").glob("*.parquet")))
+    assert 0 < n < len(files), "the stop must land mid-run"
+    # the lock is free again and the rerun completes the dataset
+    subprocess.run(_cli(*files, "--out", str(out), *opts), check=True, capture_output=True)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert sorted(e["status"] for e in manifest["scenarios"].values()) == ["done"] * len(files)
+
+
+def test_sigint_stops_a_build_running_in_the_background(tmp_path, roads):
+    """A non-interactive shell starts `cmd &` with SIGINT ignored; the build takes it anyway."""
+    files = [str(p) for p in roads]
+    out = tmp_path / "data"
+    cmd = " ".join(
+        _cli(*files, "--out", str(out), "--samples", "100", "--no-occlusion", "--workers", "2")
+    )
+    shell = subprocess.Popen(
+        ["bash", "-c", f"{cmd} >/dev/null 2>&1 & echo $!; wait $!"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    pid = int(shell.stdout.readline())
+    deadline = time.time() + 60
+    while time.time() < deadline and not list((out / "instances").glob("*.parquet")):
+        time.sleep(0.05)
+    workers = _children(pid)
+    os.kill(pid, signal.SIGINT)
+    assert shell.wait(timeout=30) == 128 + signal.SIGINT
+    time.sleep(1.0)
+    assert workers and not [p for p in workers if _running(p)]
+    _recorded_exactly(out)
+    assert 0 < len(list((out / "instances").glob("*.parquet"))) < len(files)

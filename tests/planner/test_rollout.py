@@ -95,3 +95,32 @@ def test_history_before_the_episode_start_is_extrapolated_oldest_first(tutorial_
         assert list(t) == pytest.approx([-0.5, -0.4, -0.3, -0.2, -0.1, 0.0])
         assert np.all(np.diff(x) > 0), "oldest (furthest back) state first"
         assert x == pytest.approx(v0 * t, abs=1e-6) and y == pytest.approx(0.0, abs=1e-6)
+
+
+#: Inputs that failed with "x and/or y coordinate outside of projection domain" (issue 17): a real
+#: hand-crafted file of the CommonRoad set and two generated scenarios (synthetic:20:3 no. 10,
+#: synthetic:5:21 no. 1). Their routes start less than the rear-axle offset behind the ego.
+PROJECTION_CASES = [
+    ("file", "DEU_IV21-2_1_T-1"),
+    ("synthetic", (3, 10)),
+    ("synthetic", (21, 1)),
+]
+
+
+@pytest.mark.parametrize("case", PROJECTION_CASES, ids=lambda c: str(c[1]))
+def test_scenarios_whose_route_starts_at_the_ego_plan(case, tmp_path):
+    from pathlib import Path
+
+    from stylevla.scenarios.synth import write_synthetic_scenario
+
+    kind, what = case
+    if kind == "file":
+        path = Path(__file__).parents[1] / "scenarios" / "data" / f"{what}.xml"
+    else:
+        path = write_synthetic_scenario(what[1], what[0], tmp_path)
+    episodes, failures = load_episodes(path)
+    assert not failures
+    for ep in episodes:
+        rows, summaries = rollout_episode(ep, PlannerConfig(samples=100, occlusion=False))
+        assert rows and {r["style"] for r in rows if r["step"] == 0} == set(STYLES)
+        assert all(s.steps > 0 for s in summaries)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -77,3 +79,48 @@ def test_goal_without_a_route_raises(straight_road):
     """The goal lies on a road that cannot be reached from the ego's road."""
     with pytest.raises(ScenarioError, match="no route to the goal"):
         load_episodes(straight_road(disconnected_goal=True))
+
+
+def _with_first_bound_x(path, value: str):
+    """``path`` with the first x of the first lanelet's left bound replaced by ``value``."""
+    text = path.read_text()
+    j = text.index("<x>", text.index("<leftBound>"))
+    k = text.index("</x>", j)
+    out = path.with_name(f"x_{value}.xml")
+    out.write_text(text[: j + 3] + value + text[k:])
+    return out
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize(
+    ("value", "reason"),
+    [
+        ("1e300", "coordinate 1e+300 m is beyond"),
+        ("nan", "not finite"),
+        ("inf", "not finite"),
+        ("1e6", "lanelet network spans 1e+03 km"),
+    ],
+)
+def test_non_finite_or_absurd_coordinates_are_rejected_at_load(straight_road, value, reason):
+    """One misplaced lanelet point made route planning run for minutes with gigabytes."""
+    with pytest.raises(ScenarioError, match=re.escape(reason)) as info:
+        load_episodes(_with_first_bound_x(straight_road(), value))
+    assert str(info.value).startswith("lanelet 1:") or "spans" in str(info.value)
+
+
+def test_reference_path_reaches_behind_the_rear_axle():
+    """The route planner starts the path at the ego; frenetix projects the rear axle 1.4 m back."""
+    from pathlib import Path
+
+    from stylevla.planner.frenet import VehicleParams
+    from stylevla.scenarios.load import REF_BEHIND_M
+
+    path = Path(__file__).parent / "data" / "DEU_IV21-2_1_T-1.xml"
+    ep = load_episodes(path)[0][0]
+    ref, st = ep.reference_path, ep.initial
+    c, s = np.cos(st.heading), np.sin(st.heading)
+    behind = -(c * (ref[0, 0] - st.x) + s * (ref[0, 1] - st.y))
+    assert behind > VehicleParams().rear_axle_offset + 10.0
+    assert behind == pytest.approx(REF_BEHIND_M + 0.5, abs=1.0)  # the route began 0.5 m behind
+    steps = np.hypot(*np.diff(ref, axis=0).T)
+    assert steps.max() < 1.0 + 1e-6  # still 1 m spacing

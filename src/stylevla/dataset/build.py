@@ -353,6 +353,18 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
     return outcome
 
 
+def warm_up() -> None:
+    """Import what ``run_scenario`` needs (seconds per process), so that a worker's start-up does
+    not count against the time limit of its first scenario."""
+    import commonroad_route_planner.reference_path_planner
+    import commonroad_route_planner.route_planner  # noqa: F401
+    import frenetix  # noqa: F401
+
+    import stylevla.dataset.store
+    import stylevla.planner.occlusion
+    import stylevla.planner.rollout  # noqa: F401
+
+
 # ------------------------------------------------------------------ stopping on signals
 class _Interrupt(BaseException):
     """Raised by the signal handler inside an in-process task (``workers=0``)."""
@@ -432,6 +444,7 @@ def _run_local(
         limits,
         should_stop=stop,
         on_kill=lambda i, _reason: store.discard_pending(tasks[i].key),
+        initializer=warm_up,
     ):
         yield _failed(tasks[index], result.reason) if isinstance(result, TaskFailed) else result
 

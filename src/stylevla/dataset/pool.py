@@ -2,7 +2,8 @@
 
 Design: ``concurrent.futures`` cannot kill one task of a pool (killing a worker breaks the whole
 pool), so the parent runs its own workers. Each is a spawned process that reads tasks from a pipe,
-runs ``fn(item)`` and sends the result back. The parent waits on all pipes and process sentinels
+runs ``fn(item)`` and sends the result back; an ``initializer`` (imports) runs before a
+worker reports ready, so start-up never counts against a task's time. The parent waits on all pipes and process sentinels
 with a short timeout; between waits it checks every busy worker's elapsed time and resident
 memory (``/proc/<pid>/statm``), kills (SIGKILL) a worker over either limit, reports its task as a
 ``TaskFailed`` with the reason and starts a fresh worker. A worker that dies on its own is
@@ -81,11 +82,23 @@ def _die_with_parent() -> None:
         libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
-def _worker_main(conn: Connection, fn: Callable[[Any], Any], parent_pid: int) -> None:
+def _worker_main(
+    conn: Connection,
+    fn: Callable[[Any], Any],
+    parent_pid: int,
+    initializer: Callable[[], None] | None,
+) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _die_with_parent()
     if os.getppid() != parent_pid:  # the parent died before the death signal was armed
+        return
+    if initializer is not None:
+        with contextlib.suppress(Exception):  # a task that needs it will report the error
+            initializer()
+    try:
+        conn.send(_READY)
+    except (BrokenPipeError, OSError):
         return
     while True:
         try:
@@ -106,12 +119,18 @@ def _worker_main(conn: Connection, fn: Callable[[Any], Any], parent_pid: int) ->
             return
 
 
+_READY = "ready"
+
+
 class _Worker:
-    def __init__(self, ctx, fn: Callable[[Any], Any]) -> None:
+    def __init__(self, ctx, fn: Callable[[Any], Any], initializer) -> None:
         self.conn, child = ctx.Pipe(duplex=True)
-        self.process = ctx.Process(target=_worker_main, args=(child, fn, os.getpid()), daemon=True)
+        self.process = ctx.Process(
+            target=_worker_main, args=(child, fn, os.getpid(), initializer), daemon=True
+        )
         self.process.start()
         child.close()
+        self.ready = False
         self.task: int | None = None
         self.started = 0.0
 
@@ -143,55 +162,64 @@ def run_supervised(
     limits: Limits = NO_LIMITS,
     should_stop: Callable[[], bool] = lambda: False,
     on_kill: Callable[[int, str], None] | None = None,
+    initializer: Callable[[], None] | None = None,
 ) -> Iterator[tuple[int, Any]]:
     """Run ``fn`` on every item in ``workers`` spawned processes; yield ``(index, result)``.
 
     ``result`` is ``fn(item)`` or a ``TaskFailed``. Results come in completion order. ``fn`` and
     the items must be picklable (a module-level function or a ``functools.partial`` of one).
     ``on_kill(index, reason)`` runs in the parent after a worker was killed or died, before the
-    failure is yielded (e.g. to remove what the task left half-written). Returns early, with every
-    worker killed, once ``should_stop()`` is true.
+    failure is yielded (e.g. to remove what the task left half-written). ``initializer()`` runs
+    once in every worker before its first task (picklable too). Returns early, with every worker
+    killed, once ``should_stop()`` is true.
     """
     todo = list(enumerate(items))
     todo.reverse()  # pop() from the end gives the items in order
     if not todo:
         return
     ctx = mp.get_context("spawn")
-    pool = [_Worker(ctx, fn) for _ in range(max(1, min(workers, len(todo))))]
+    n_workers = max(1, min(workers, len(todo)))
+    pool = [_Worker(ctx, fn, initializer) for _ in range(n_workers)]
     try:
         while todo or any(w.task is not None for w in pool):
             if should_stop():
                 return
             for w in pool:
-                if w.task is None and todo:
+                if w.ready and w.task is None and todo:
                     w.give(*todo.pop())
-            busy = [w for w in pool if w.task is not None]
-            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], POLL_S)
+            watched = [w for w in pool if w.task is not None or not w.ready]
+            ready = wait([w.conn for w in watched] + [w.process.sentinel for w in watched], POLL_S)
             if should_stop():
                 return
             for i, w in enumerate(pool):
-                if w.task is None:
+                if w.task is None and w.ready:
                     continue
                 reason = None
                 if w.conn in ready:
                     try:
-                        index, result = w.conn.recv()
+                        msg = w.conn.recv()
                     except (EOFError, OSError):
                         reason = _exit_reason(w.process.exitcode)
                     else:
+                        if msg == _READY:
+                            w.ready = True
+                            continue
+                        index, result = msg
                         w.task = None
                         yield index, result
                         continue
                 elif w.process.sentinel in ready or not w.process.is_alive():
                     w.process.join(timeout=1)
                     reason = _exit_reason(w.process.exitcode)
-                else:
+                elif w.task is not None:
                     reason = _over_limit(w, limits)
                 if reason is None:
                     continue
                 index = w.task
                 w.kill()
-                pool[i] = _Worker(ctx, fn)
+                if index is None:  # died before it was ready: a new one would die the same way
+                    raise RuntimeError(f"a worker process could not start: {reason}")
+                pool[i] = _Worker(ctx, fn, initializer)
                 if on_kill is not None:
                     on_kill(index, reason)
                 yield index, TaskFailed(reason)
