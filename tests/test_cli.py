@@ -51,7 +51,7 @@ def test_bad_options_give_clear_errors(tmp_path):
     res = _run("build", "bundled", "--out", str(tmp_path / "d"), "--styles", "fast", check=False)
     assert res.returncode == 2 and "unknown style" in res.stderr
     res = _run("build", "synthetic:x", "--out", str(tmp_path / "d2"), "--workers", "0", check=False)
-    assert "synthetic:N[:SEED]" in res.stdout
+    assert res.returncode == 2 and "synthetic:N[:SEED]" in res.stderr
     res = _run("stats", str(tmp_path / "missing"), check=False)
     assert res.returncode == 2
 

@@ -346,7 +346,8 @@ def build(
         console,
         f"failures: {escape(str(out / 'failures.jsonl'))} · stats: stylevla stats {escape(str(out))}",
     )
-    if summary.done == 0 and summary.skipped_existing == 0:
+    real_failures = [r for _, r in summary.failed if not r.startswith("duplicate:")]
+    if summary.done == 0 and summary.skipped_existing == 0 and real_failures:
         say(
             err, "[red]error:[/] no scenario could be planned (reasons above and in failures.jsonl)"
         )
