@@ -180,6 +180,20 @@ def test_a_folder_of_an_older_build_version_is_rebuilt_not_mixed(tmp_path, roads
 
 
 # ------------------------------------------------------------------ limits
+def test_a_file_with_an_absurd_coordinate_is_skipped_at_load_and_the_batch_finishes(
+    tmp_path, roads
+):
+    text = roads[3].read_text()
+    j = text.index("<x>", text.index("<leftBound>"))
+    bad = tmp_path / "far.xml"
+    bad.write_text(text[: j + 3] + "1e300" + text[text.index("</x>", j) :])
+    t0 = time.monotonic()
+    summary = build_dataset([str(bad), str(roads[0])], tmp_path / "data", FAST, workers=0)
+    assert time.monotonic() - t0 < 60
+    assert summary.done == 1
+    assert summary.failed == [(str(bad), "lanelet 1: coordinate 1e+300 m is beyond ±1e+07 m")]
+
+
 def test_a_scenario_over_a_limit_is_killed_recorded_and_the_batch_finishes(tmp_path, roads):
     slow = write_straight_road(tmp_path / "slow.xml", n_problems=40)  # ~20 s of planning
     slow.write_text(slow.read_text().replace("ZAM_Test-1_1_T-1", "ZAM_Slow-1_1_T-1"))

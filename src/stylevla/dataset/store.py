@@ -2,6 +2,7 @@
 
 ```
 DATA_DIR/ manifest.json · instances/<key>.parquet · failures.jsonl · filter.json · renders/
+          .lock (manifest/failures updates) · .build.lock (the running build)
 ```
 Design:
 - every write is atomic (temporary file in the same folder, fsync, ``os.replace``), so a crash
