@@ -143,7 +143,9 @@ def test_content_identical_and_same_id_files_are_planned_once(tmp_path, roads):
     (inputs / "b_broken.xml").write_text(original[:start] + original[end:])
     (inputs / "c_other.xml").write_text(original + "<!-- an edited copy -->\n")
     out = tmp_path / "data"
-    summary = build_dataset([str(roads[0]), str(inputs), str(roads[1])], out, FAST, workers=0)
+    # roads[0] named twice is one input, not a duplicate
+    specs = [str(roads[0]), str(inputs), str(roads[1]), str(roads[0])]
+    summary = build_dataset(specs, out, FAST, workers=0)
     reasons = dict(summary.failed)
     assert reasons[str(inputs / "a_copy.xml")] == (
         f"duplicate: same content as {roads[0]} (planned once)"
@@ -152,7 +154,7 @@ def test_content_identical_and_same_id_files_are_planned_once(tmp_path, roads):
     assert reasons[str(roads[1])] == (
         f"duplicate: scenario id ZAM_Test-2_1_T-1 already in {inputs / 'c_other.xml'}"
     )
-    assert summary.done == 2
+    assert summary.done == 2 and len(summary.failed) == 3
     table = DatasetStore(out).read_instances(columns=["instance_id", "scenario_id"])
     ids = table["instance_id"].to_pylist()
     assert len(ids) == len(set(ids)) > 0

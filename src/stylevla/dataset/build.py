@@ -274,6 +274,8 @@ def resolve_scenarios(
             by_sha[digest] = str(path)
             tasks.append(ScenarioTask(key=key, file=str(path), source=source, sha256=digest))
             return
+        if digest in by_sha and Path(by_sha[digest]).resolve() == path.resolve():
+            return  # the same file named twice (e.g. a folder and a file in it)
         if digest in by_sha:
             problems.append(
                 (str(path), f"duplicate: same content as {by_sha[digest]} (planned once)")
