@@ -77,8 +77,10 @@ def test_file_without_planning_problem_raises(tmp_path, straight_road):
 
 def test_goal_without_a_route_raises(straight_road):
     """The goal lies on a road that cannot be reached from the ego's road."""
-    with pytest.raises(ScenarioError, match="no route to the goal"):
+    with pytest.raises(ScenarioError, match="no route to the goal") as info:
         load_episodes(straight_road(disconnected_goal=True))
+    # the same reason on every run (failures.jsonl keeps each reason once): no object address
+    assert " at 0x" not in str(info.value)
 
 
 def _with_first_bound_x(path, value: str):
@@ -124,3 +126,23 @@ def test_reference_path_reaches_behind_the_rear_axle():
     assert behind == pytest.approx(REF_BEHIND_M + 0.5, abs=1.0)  # the route began 0.5 m behind
     steps = np.hypot(*np.diff(ref, axis=0).T)
     assert steps.max() < 1.0 + 1e-6  # still 1 m spacing
+
+
+def test_a_kink_in_the_route_is_smoothed_and_the_rest_kept():
+    """commonroad-route-planner can squeeze a lane change at the start into half a metre
+    (USA_US101-7_2_T-1); the curvilinear frame at such a kink does not reach the ego."""
+    from stylevla.scenarios.load import REF_MAX_TURN, remove_kinks, resample_polyline
+
+    x = np.arange(0.0, 100.0, 0.25)
+    y = np.where(x < 40.0, 0.0, 3.5)
+    y[(x >= 40.0) & (x < 40.5)] = np.linspace(0.0, 3.5, 2)  # a lane change within 0.5 m
+    path = resample_polyline(np.column_stack([x, y]), 1.0)
+    out = resample_polyline(remove_kinks(path), 1.0)
+    d = np.diff(out, axis=0)
+    turn = np.abs(np.diff(np.unwrap(np.arctan2(d[:, 1], d[:, 0]))))
+    assert turn.max() <= REF_MAX_TURN
+    assert np.allclose(out[0], path[0]) and np.allclose(out[-1], path[-1])
+    far = out[:, 0] < 20.0
+    assert np.allclose(out[far, 1], 0.0)  # outside the window the route is untouched
+    straight = resample_polyline(np.column_stack([x, 0.1 * x]), 1.0)
+    assert remove_kinks(straight) is straight or np.array_equal(remove_kinks(straight), straight)

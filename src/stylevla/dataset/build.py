@@ -41,8 +41,8 @@ BUNDLED = "bundled"
 #: Version of what a build writes for given inputs and settings, recorded in the manifest. A build
 #: on a folder of another version replans everything (old shards removed) instead of mixing.
 #: 1 (no field): the first. 2: ego history before the episode start in time order (it was
-#: stored newest first), reference path extended 20 m behind its start (rear axle outside the
-#: curvilinear frame: "outside of projection domain"), each content / scenario id planned once.
+#: stored newest first), reference path extended 20 m behind its start and kinks of the route
+#: smoothed (both gave "outside of projection domain"), each content / scenario id planned once.
 BUILD_VERSION = 2
 #: Default wall-clock limit per scenario file [s] and memory cap per worker process [GiB]. The
 #: slowest real files of the corpus take about a minute on a loaded 2-core machine; a worker

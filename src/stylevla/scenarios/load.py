@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,13 @@ REF_SPACING = 1.0
 #: the curvilinear frame, and a path starting less than that behind the ego is "outside of
 #: projection domain"; the planner's crop keeps 15 m behind the ego.
 REF_BEHIND_M = 20.0
+#: Largest heading change between consecutive 1 m segments of the reference path [rad]: a turn
+#: radius of about 2 m, tighter than any lane. commonroad-route-planner can put a lane change at the
+#: initial position into well under a metre (USA_US101-7_2_T-1), a kink whose curvilinear frame
+#: does not reach the ego 1 m beside it; such kinks are smoothed out.
+REF_MAX_TURN = 0.5
+#: Path length on either side of such a kink that is replaced by a smooth curve [m].
+REF_KINK_WINDOW_M = 15.0
 
 
 #: Largest absolute coordinate accepted [m]: UTM northings stay below 1e7 m.
@@ -403,6 +411,37 @@ def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.column_stack([np.interp(grid, s, pts[:, 0]), np.interp(grid, s, pts[:, 1])])
 
 
+def remove_kinks(
+    points: np.ndarray, max_turn: float = REF_MAX_TURN, window_m: float = REF_KINK_WINDOW_M
+) -> np.ndarray:
+    """Replace each kink (a vertex turning by more than ``max_turn``) and ``window_m`` of path on
+    either side by a cubic Hermite curve between the window's ends, tangent to the path there;
+    returns ``points`` itself when nothing turns that much."""
+    pts = np.asarray(points, dtype=float)
+    for _ in range(len(pts)):
+        d = np.diff(pts, axis=0)
+        heading = np.arctan2(d[:, 1], d[:, 0])
+        turn = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
+        if len(turn) == 0 or turn.max() <= max_turn:
+            break
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))])
+        k = int(np.argmax(turn)) + 1
+        i = max(0, int(np.searchsorted(s, s[k] - window_m)) - 1)
+        j = min(len(pts) - 1, int(np.searchsorted(s, s[k] + window_m)))
+        p0, p1 = pts[i], pts[j]
+        length = float(np.hypot(*(p1 - p0)))
+        t0 = pts[min(i + 1, k)] - pts[i] if i > 0 else p1 - p0
+        t1 = pts[j] - pts[max(j - 1, k)] if j < len(pts) - 1 else p1 - p0
+        t0 = t0 / np.linalg.norm(t0) * length
+        t1 = t1 / np.linalg.norm(t1) * length
+        u = np.linspace(0.0, 1.0, max(3, int(math.ceil(length)) + 1))[:, None]
+        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+        curve = h00 * p0 + h10 * t0 + h01 * p1 + h11 * t1
+        pts = np.vstack([pts[:i], curve, pts[j + 1 :]])
+    return pts
+
+
 def extend_polyline(
     points: np.ndarray, length: float, spacing: float, behind: float = 0.0
 ) -> np.ndarray:
@@ -437,8 +476,13 @@ def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: fl
                 retrieve_shortest=True, consider_least_lance_changes=True
             )
     except Exception as exc:  # the route planner signals "no route" with several exception types
-        raise ScenarioError(f"no route to the goal ({type(exc).__name__}: {exc})") from exc
+        # without the planner object's address, so that a rerun records the same reason
+        msg = re.sub(r" object at 0x[0-9a-fA-F]+", "", str(exc).splitlines()[0] if str(exc) else "")
+        raise ScenarioError(f"no route to the goal ({type(exc).__name__}: {msg})") from exc
     path = resample_polyline(np.asarray(ref.reference_path), spacing=REF_SPACING)
+    unkinked = remove_kinks(path)
+    if len(unkinked) < len(path):
+        path = resample_polyline(unkinked, spacing=REF_SPACING)
     if len(path) < 4:
         raise ScenarioError("reference path to the goal is shorter than 3 m")
     return extend_polyline(path, extension_m, spacing=REF_SPACING, behind=REF_BEHIND_M)
