@@ -311,9 +311,11 @@ def build(
             memory_cap_gib=memory_cap,
             on_generated=on_generated,
         )
-    except (BuildError, FolderInUse) as exc:
+    except BuildError as exc:
+        _fail(exc)
+    except FolderInUse as exc:
         say(err, f"[red]error:[/] {escape(str(exc))}")
-        sys.exit(2 if isinstance(exc, BuildError) else 1)
+        sys.exit(1)
     except BuildStopped as exc:
         say(err, f"[yellow]{escape(str(exc))}[/]")
         sys.exit(128 + exc.signum)

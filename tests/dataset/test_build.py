@@ -252,9 +252,15 @@ def _recorded_exactly(out: Path) -> None:
     assert not [p.name for p in (out / "instances").iterdir() if p.name.startswith(".")]
 
 
-@pytest.mark.parametrize("spec", ["/nonexistent_dir", "synthetic:abc"])
+@pytest.mark.parametrize("spec", ["/nonexistent_dir", "synthetic:abc", "notes.txt", "empty_dir"])
 def test_unusable_arguments_exit_non_zero_with_one_line_and_create_nothing(tmp_path, spec):
     out = tmp_path / "data"
+    if spec == "notes.txt":
+        spec = str(tmp_path / spec)
+        Path(spec).write_text("not a scenario\n")
+    elif spec == "empty_dir":
+        spec = str(tmp_path / spec)
+        Path(spec).mkdir()
     res = subprocess.run(_cli(spec, "--out", str(out)), capture_output=True, text=True)
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()

@@ -163,7 +163,8 @@ def parse_specs(specs: list[str], seed: int = 0) -> tuple[list, list[tuple[str, 
     """Check the CLI scenario arguments without writing anything.
 
     Returns the usable ones (files found, synthetic requests) in order, and (spec, reason) for
-    the rest: a missing path, a folder without ``.xml`` files, ``synthetic:`` without integers.
+    the rest: a missing path, a file not named ``.xml``, a folder without ``.xml`` files,
+    ``synthetic:`` without integers.
     """
     usable: list = []
     problems: list[tuple[str, str]] = []
@@ -193,6 +194,8 @@ def parse_specs(specs: list[str], seed: int = 0) -> tuple[list, list[tuple[str, 
                     usable.append(_Files(files, "commonroad"))
                 else:
                     problems.append((spec, "folder contains no .xml files"))
+            elif path.is_file() and path.suffix.lower() != ".xml":
+                problems.append((spec, "not a CommonRoad .xml file"))
             elif path.is_file():
                 usable.append(_Files((path,), "commonroad"))
             else:
