@@ -11,6 +11,7 @@ from stylevla.planner.frenet import (
     COST_TERMS,
     FrenetStylePlanner,
     PlannerConfig,
+    VehicleParams,
     style_weight_matrix,
 )
 from stylevla.scenarios.load import load_episodes
@@ -101,3 +102,22 @@ def test_sample_count_follows_samples_option(straight_road):
     small = FrenetStylePlanner(ep, PlannerConfig(samples=100, occlusion=False)).plan(ep.initial)
     large = FrenetStylePlanner(ep, PlannerConfig(samples=800, occlusion=False)).plan(ep.initial)
     assert 80 <= small.n_candidates <= 200 and 700 <= large.n_candidates <= 1000
+
+
+def test_the_frame_reaches_behind_the_rear_axle_where_the_route_starts_at_the_ego():
+    """The route of DEU_IV21-2_1_T-1 starts 0.5 m behind the ego; frenetix projects the rear
+    axle, 1.42 m behind the centre, so the planner's frame must reach further back."""
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "scenarios" / "data" / "DEU_IV21-2_1_T-1.xml"
+    ep = load_episodes(path)[0][0]
+    st = ep.initial
+    c, s = np.cos(st.heading), np.sin(st.heading)
+
+    def behind(points):
+        return -(c * (points[0, 0] - st.x) + s * (points[0, 1] - st.y))
+
+    assert behind(ep.reference_path) < VehicleParams().rear_axle_offset
+    frame, _ = FrenetStylePlanner(ep, PlannerConfig(occlusion=False))._crop_reference(st)
+    assert behind(frame) > VehicleParams().rear_axle_offset + 10.0
+    assert FrenetStylePlanner(ep, PlannerConfig(occlusion=False)).plan(st).n_feasible > 0

@@ -110,24 +110,6 @@ def test_non_finite_or_absurd_coordinates_are_rejected_at_load(straight_road, va
     assert str(info.value).startswith("lanelet 1:") or "spans" in str(info.value)
 
 
-def test_reference_path_reaches_behind_the_rear_axle():
-    """The route planner starts the path at the ego; frenetix projects the rear axle 1.4 m back."""
-    from pathlib import Path
-
-    from stylevla.planner.frenet import VehicleParams
-    from stylevla.scenarios.load import REF_BEHIND_M
-
-    path = Path(__file__).parent / "data" / "DEU_IV21-2_1_T-1.xml"
-    ep = load_episodes(path)[0][0]
-    ref, st = ep.reference_path, ep.initial
-    c, s = np.cos(st.heading), np.sin(st.heading)
-    behind = -(c * (ref[0, 0] - st.x) + s * (ref[0, 1] - st.y))
-    assert behind > VehicleParams().rear_axle_offset + 10.0
-    assert behind == pytest.approx(REF_BEHIND_M + 0.5, abs=1.0)  # the route began 0.5 m behind
-    steps = np.hypot(*np.diff(ref, axis=0).T)
-    assert steps.max() < 1.0 + 1e-6  # still 1 m spacing
-
-
 def test_a_kink_in_the_route_is_smoothed_and_the_rest_kept():
     """commonroad-route-planner can squeeze a lane change at the start into half a metre
     (USA_US101-7_2_T-1); the curvilinear frame at such a kink does not reach the ego."""

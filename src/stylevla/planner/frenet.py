@@ -4,7 +4,8 @@ Design, per planning step:
 1. Plan in a local frame (origin at the ego centre, x along its heading): frenetix wraps its output
    heading to ±π but its yaw-rate check differences headings unwrapped, so a world heading near ±π
    would make candidates look infeasible; in the local frame headings stay near 0.
-2. Build the curvilinear frame on the reference path cropped around the ego, sample end states over
+2. Build the curvilinear frame on the reference path (extended 20 m straight behind its start, so
+   the rear axle always projects) cropped around the ego, sample end states over
    end times (1.1 s … H), target velocities and lateral offsets d ∈ [−3, 3] m (plus the current d
    and v), and let frenetix generate them and run its feasibility checks (acceleration, curvature,
    curvature rate, yaw rate) and its cost terms, each with weight 1.
@@ -27,9 +28,14 @@ import numpy as np
 import shapely
 
 from stylevla.planner.collision import CollisionWorld
-from stylevla.scenarios.load import PLANNER_DT, REF_SPACING, EgoState, Episode
+from stylevla.scenarios.load import PLANNER_DT, REF_SPACING, EgoState, Episode, extend_polyline
 from stylevla.styles import STYLE_COST_TERMS, STYLES, TABLE_I
 
+#: Straight extension of the reference path behind its start [m]. commonroad-route-planner starts
+#: a route at the start of the ego's lanelet, which may lie less than the rear-axle offset (1.42 m)
+#: behind the ego; frenetix projects the rear axle into the curvilinear frame, and such a frame is
+#: "x and/or y coordinate outside of projection domain". The crop keeps 15 m behind the ego.
+REF_BEHIND_M = 20.0
 #: Cost terms identical for every style: Frenetix's default ``distance_to_reference_path`` weight.
 SHARED_COST_WEIGHTS: dict[str, float] = {"distance_to_reference_path": 5.0}
 COST_TERMS: tuple[str, ...] = STYLE_COST_TERMS + tuple(SHARED_COST_WEIGHTS)
@@ -173,7 +179,7 @@ class FrenetStylePlanner:
             veh.width,
             road_boundary=self.config.road_boundary,
         )
-        ref = episode.reference_path
+        ref = extend_polyline(episode.reference_path, 0.0, REF_SPACING, behind=REF_BEHIND_M)
         self._ref = ref
         self._ref_s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref, axis=0).T))])
         self._road = None

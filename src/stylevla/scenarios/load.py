@@ -34,11 +34,6 @@ DEFAULT_DURATION_S = 20.0
 #: Spacing of reference-path points: frenetix's cost grows with the points of its frame, and 1 m
 #: keeps curvature of roundabout-sized curves accurate (0.5 m doubled the planning time).
 REF_SPACING = 1.0
-#: Straight extension of the reference path behind its start. commonroad-route-planner starts the
-#: path at the ego's position, but frenetix projects the rear axle (1.4 m behind the centre) into
-#: the curvilinear frame, and a path starting less than that behind the ego is "outside of
-#: projection domain"; the planner's crop keeps 15 m behind the ego.
-REF_BEHIND_M = 20.0
 #: Largest heading change between consecutive 1 m segments of the reference path [rad]: a turn
 #: radius of about 2 m, tighter than any lane. commonroad-route-planner can put a lane change at the
 #: initial position into well under a metre (USA_US101-7_2_T-1), a kink whose curvilinear frame
@@ -459,8 +454,8 @@ def extend_polyline(
 
 
 def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: float) -> np.ndarray:
-    """Route to the goal from commonroad-route-planner, resampled to 1 m, extended straight past
-    the goal by ``extension_m`` and behind the start by ``REF_BEHIND_M``."""
+    """Route to the goal from commonroad-route-planner, resampled to 1 m, kinks smoothed,
+    extended straight past the goal by ``extension_m`` (the planner extends it behind)."""
     from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
     from commonroad_route_planner.route_planner import RoutePlanner
 
@@ -485,7 +480,7 @@ def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: fl
         path = resample_polyline(unkinked, spacing=REF_SPACING)
     if len(path) < 4:
         raise ScenarioError("reference path to the goal is shorter than 3 m")
-    return extend_polyline(path, extension_m, spacing=REF_SPACING, behind=REF_BEHIND_M)
+    return extend_polyline(path, extension_m, spacing=REF_SPACING)
 
 
 def _initial_state(scenario: Scenario, problem: PlanningProblem) -> EgoState:
