@@ -25,6 +25,7 @@ import os
 import signal
 import threading
 import time
+import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -129,7 +130,9 @@ def _header_scenario_id(path: Path) -> str | None:
         for _, elem in ET.iterparse(path, events=("start",)):
             bid = elem.get("benchmarkID")
             version = elem.get("commonRoadVersion") or "2020a"
-            return str(ScenarioID.from_benchmark_id(bid, version)) if bid else None
+            with warnings.catch_warnings():  # "Not a valid scenario ID": the loader says it too
+                warnings.simplefilter("ignore")
+                return str(ScenarioID.from_benchmark_id(bid, version)) if bid else None
     except Exception:
         return None
     return None
