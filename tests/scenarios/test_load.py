@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -75,5 +77,54 @@ def test_file_without_planning_problem_raises(tmp_path, straight_road):
 
 def test_goal_without_a_route_raises(straight_road):
     """The goal lies on a road that cannot be reached from the ego's road."""
-    with pytest.raises(ScenarioError, match="no route to the goal"):
+    with pytest.raises(ScenarioError, match="no route to the goal") as info:
         load_episodes(straight_road(disconnected_goal=True))
+    # the same reason on every run (failures.jsonl keeps each reason once): no object address
+    assert " at 0x" not in str(info.value)
+
+
+def _with_first_bound_x(path, value: str):
+    """``path`` with the first x of the first lanelet's left bound replaced by ``value``."""
+    text = path.read_text()
+    j = text.index("<x>", text.index("<leftBound>"))
+    k = text.index("</x>", j)
+    out = path.with_name(f"x_{value}.xml")
+    out.write_text(text[: j + 3] + value + text[k:])
+    return out
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize(
+    ("value", "reason"),
+    [
+        ("1e300", "coordinate 1e+300 m is beyond"),
+        ("nan", "not finite"),
+        ("inf", "not finite"),
+        ("1e6", "lanelet network spans 1e+03 km"),
+    ],
+)
+def test_non_finite_or_absurd_coordinates_are_rejected_at_load(straight_road, value, reason):
+    """One misplaced lanelet point made route planning run for minutes with gigabytes."""
+    with pytest.raises(ScenarioError, match=re.escape(reason)) as info:
+        load_episodes(_with_first_bound_x(straight_road(), value))
+    assert str(info.value).startswith("lanelet 1:") or "spans" in str(info.value)
+
+
+def test_a_kink_in_the_route_is_smoothed_and_the_rest_kept():
+    """commonroad-route-planner can squeeze a lane change at the start into half a metre
+    (USA_US101-7_2_T-1); the curvilinear frame at such a kink does not reach the ego."""
+    from stylevla.scenarios.load import REF_MAX_TURN, remove_kinks, resample_polyline
+
+    x = np.arange(0.0, 100.0, 0.25)
+    y = np.where(x < 40.0, 0.0, 3.5)
+    y[(x >= 40.0) & (x < 40.5)] = np.linspace(0.0, 3.5, 2)  # a lane change within 0.5 m
+    path = resample_polyline(np.column_stack([x, y]), 1.0)
+    out = resample_polyline(remove_kinks(path), 1.0)
+    d = np.diff(out, axis=0)
+    turn = np.abs(np.diff(np.unwrap(np.arctan2(d[:, 1], d[:, 0]))))
+    assert turn.max() <= REF_MAX_TURN
+    assert np.allclose(out[0], path[0]) and np.allclose(out[-1], path[-1])
+    far = out[:, 0] < 20.0
+    assert np.allclose(out[far, 1], 0.0)  # outside the window the route is untouched
+    straight = resample_polyline(np.column_stack([x, 0.1 * x]), 1.0)
+    assert remove_kinks(straight) is straight or np.array_equal(remove_kinks(straight), straight)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +34,21 @@ DEFAULT_DURATION_S = 20.0
 #: Spacing of reference-path points: frenetix's cost grows with the points of its frame, and 1 m
 #: keeps curvature of roundabout-sized curves accurate (0.5 m doubled the planning time).
 REF_SPACING = 1.0
+#: Largest heading change between consecutive 1 m segments of the reference path [rad]: a turn
+#: radius of about 2 m, tighter than any lane. commonroad-route-planner can put a lane change at the
+#: initial position into well under a metre (USA_US101-7_2_T-1), a kink whose curvilinear frame
+#: does not reach the ego 1 m beside it; such kinks are smoothed out.
+REF_MAX_TURN = 0.5
+#: Path length on either side of such a kink that is replaced by a smooth curve [m].
+REF_KINK_WINDOW_M = 15.0
+
+
+#: Largest absolute coordinate accepted [m]: UTM northings stay below 1e7 m.
+MAX_COORDINATE_M = 1e7
+#: Largest extent (bounding-box diagonal) of a lanelet network accepted [m]. The largest map of
+#: the real corpus spans 6.5 km; one misplaced point (x = 1e6) makes the route planner resample a
+#: thousand-kilometre polyline at 1 m for minutes with gigabytes of memory.
+MAX_MAP_EXTENT_M = 50_000.0
 
 
 class ScenarioError(Exception):
@@ -390,17 +406,56 @@ def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.column_stack([np.interp(grid, s, pts[:, 0]), np.interp(grid, s, pts[:, 1])])
 
 
-def extend_polyline(points: np.ndarray, length: float, spacing: float) -> np.ndarray:
-    """Straight extension of a polyline past its end by ``length`` along the final direction."""
+def remove_kinks(
+    points: np.ndarray, max_turn: float = REF_MAX_TURN, window_m: float = REF_KINK_WINDOW_M
+) -> np.ndarray:
+    """Replace each kink (a vertex turning by more than ``max_turn``) and ``window_m`` of path on
+    either side by a cubic Hermite curve between the window's ends, tangent to the path there;
+    returns ``points`` itself when nothing turns that much."""
+    pts = np.asarray(points, dtype=float)
+    for _ in range(len(pts)):
+        d = np.diff(pts, axis=0)
+        heading = np.arctan2(d[:, 1], d[:, 0])
+        turn = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
+        if len(turn) == 0 or turn.max() <= max_turn:
+            break
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))])
+        k = int(np.argmax(turn)) + 1
+        i = max(0, int(np.searchsorted(s, s[k] - window_m)) - 1)
+        j = min(len(pts) - 1, int(np.searchsorted(s, s[k] + window_m)))
+        p0, p1 = pts[i], pts[j]
+        length = float(np.hypot(*(p1 - p0)))
+        t0 = pts[min(i + 1, k)] - pts[i] if i > 0 else p1 - p0
+        t1 = pts[j] - pts[max(j - 1, k)] if j < len(pts) - 1 else p1 - p0
+        t0 = t0 / np.linalg.norm(t0) * length
+        t1 = t1 / np.linalg.norm(t1) * length
+        u = np.linspace(0.0, 1.0, max(3, int(math.ceil(length)) + 1))[:, None]
+        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+        curve = h00 * p0 + h10 * t0 + h01 * p1 + h11 * t1
+        pts = np.vstack([pts[:i], curve, pts[j + 1 :]])
+    return pts
+
+
+def extend_polyline(
+    points: np.ndarray, length: float, spacing: float, behind: float = 0.0
+) -> np.ndarray:
+    """Straight extensions of a polyline: ``length`` past its end along the final direction and
+    ``behind`` before its start against the first direction."""
     d = points[-1] - points[-2]
     d = d / np.linalg.norm(d)
     n = int(math.ceil(length / spacing))
     extra = points[-1] + np.outer(np.arange(1, n + 1) * spacing, d)
-    return np.vstack([points, extra])
+    d0 = points[1] - points[0]
+    d0 = d0 / np.linalg.norm(d0)
+    n0 = int(math.ceil(behind / spacing))
+    before = points[0] - np.outer(np.arange(n0, 0, -1) * spacing, d0)
+    return np.vstack([before, points, extra])
 
 
 def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: float) -> np.ndarray:
-    """Route to the goal from commonroad-route-planner, resampled to 1 m, extended past the goal."""
+    """Route to the goal from commonroad-route-planner, resampled to 1 m, kinks smoothed,
+    extended straight past the goal by ``extension_m`` (the planner extends it behind)."""
     from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
     from commonroad_route_planner.route_planner import RoutePlanner
 
@@ -416,8 +471,13 @@ def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: fl
                 retrieve_shortest=True, consider_least_lance_changes=True
             )
     except Exception as exc:  # the route planner signals "no route" with several exception types
-        raise ScenarioError(f"no route to the goal ({type(exc).__name__}: {exc})") from exc
+        # without the planner object's address, so that a rerun records the same reason
+        msg = re.sub(r" object at 0x[0-9a-fA-F]+", "", str(exc).splitlines()[0] if str(exc) else "")
+        raise ScenarioError(f"no route to the goal ({type(exc).__name__}: {msg})") from exc
     path = resample_polyline(np.asarray(ref.reference_path), spacing=REF_SPACING)
+    unkinked = remove_kinks(path)
+    if len(unkinked) < len(path):
+        path = resample_polyline(unkinked, spacing=REF_SPACING)
     if len(path) < 4:
         raise ScenarioError("reference path to the goal is shorter than 3 m")
     return extend_polyline(path, extension_m, spacing=REF_SPACING)
@@ -460,6 +520,73 @@ def read_file(path: Path) -> tuple[Scenario, object]:
         raise ScenarioError(f"cannot read CommonRoad XML ({type(exc).__name__}: {msg})") from exc
 
 
+def _check_points(what: str, points: np.ndarray) -> None:
+    """Raise ``ScenarioError`` for a non-finite or absurdly large coordinate in ``points``."""
+    pts = np.asarray(points, dtype=float)
+    bad = ~np.isfinite(pts)
+    if bad.any():
+        raise ScenarioError(f"{what}: coordinate is not finite ({pts[bad][0]})")
+    if pts.size and np.abs(pts).max() > MAX_COORDINATE_M:
+        raise ScenarioError(
+            f"{what}: coordinate {np.abs(pts).max():.3g} m is beyond ±{MAX_COORDINATE_M:.0e} m"
+        )
+
+
+def _shape_points(shape) -> np.ndarray:
+    """Points of a position: an exact one, a polygon's vertices, other shapes' centres."""
+    if isinstance(shape, np.ndarray):
+        return shape.astype(float).reshape(-1, 2)
+    if isinstance(shape, ShapeGroup):
+        return np.vstack([_shape_points(s) for s in shape.shapes] or [np.zeros((0, 2))])
+    if isinstance(shape, Polygon):
+        return np.asarray(shape.vertices, dtype=float)
+    if isinstance(shape, Shape):
+        return np.asarray(shape.center, dtype=float).reshape(1, 2)
+    return np.zeros((0, 2))
+
+
+def check_coordinates(scenario: Scenario, problems) -> None:
+    """Reject files with coordinates that are not finite or absurdly large, with a reason.
+
+    Lanelet bounds, obstacle positions and the planning problems' initial states and goal
+    shapes are checked, and the lanelet network must span at most ``MAX_MAP_EXTENT_M``.
+    """
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for ll in scenario.lanelet_network.lanelets:
+        pts = np.vstack([ll.left_vertices, ll.right_vertices, ll.center_vertices])
+        _check_points(f"lanelet {ll.lanelet_id}", pts)
+        lo, hi = np.minimum(lo, pts.min(axis=0)), np.maximum(hi, pts.max(axis=0))
+    if np.all(np.isfinite(lo)):
+        extent = float(np.hypot(*(hi - lo)))
+        if extent > MAX_MAP_EXTENT_M:
+            raise ScenarioError(
+                f"lanelet network spans {extent / 1000:.3g} km (more than "
+                f"{MAX_MAP_EXTENT_M / 1000:g} km): a misplaced point?"
+            )
+    for obs in [*scenario.dynamic_obstacles, *scenario.static_obstacles]:
+        states = [obs.initial_state]
+        prediction = getattr(obs, "prediction", None)
+        if prediction is not None and hasattr(prediction, "trajectory"):
+            states += list(prediction.trajectory.state_list)
+        pos = [_centre(getattr(st, "position", None)) for st in states]
+        pts = np.array([p for p in pos if p is not None], dtype=float).reshape(-1, 2)
+        _check_points(f"obstacle {obs.obstacle_id}", pts)
+    pp_dict = getattr(problems, "planning_problem_dict", {}) or {}
+    for pp_id, problem in pp_dict.items():
+        st = problem.initial_state
+        values = [getattr(st, "orientation", 0.0), getattr(st, "velocity", 0.0)]
+        _check_points(f"planning problem {pp_id}", _shape_points(st.position))
+        for v in values:
+            c = _centre(v)
+            if c is not None and not np.all(np.isfinite(c)):
+                raise ScenarioError(f"planning problem {pp_id}: initial state is not finite")
+        for goal_state in problem.goal.state_list:
+            _check_points(
+                f"planning problem {pp_id} goal",
+                _shape_points(getattr(goal_state, "position", None)),
+            )
+
+
 def load_episodes(
     path: Path, source: str = "commonroad", horizon_s: float = 3.0, v_max: float = 40.0
 ) -> tuple[list[Episode], list[tuple[int, str]]]:
@@ -470,6 +597,7 @@ def load_episodes(
     """
     path = Path(path)
     scenario, problems = read_file(path)
+    check_coordinates(scenario, problems)
     pp_dict = getattr(problems, "planning_problem_dict", {}) or {}
     if not pp_dict:
         raise ScenarioError("file has no planning problem")
