@@ -38,3 +38,38 @@ def test_torch_gives_the_same_numbers():
     ref = consistency_errors(states, initial)
     out = consistency_errors(torch.tensor(states), torch.tensor(initial))
     assert np.allclose(out.numpy(), ref)
+
+
+# --------------------------------------------------------------------------- one convention
+def test_wrap_angle_is_one_convention_for_numpy_floats_and_torch():
+    import math
+
+    import torch
+
+    from stylevla.kinematics import wrap_angle
+
+    angles = np.array([-3 * np.pi, -np.pi, -np.pi + 1e-9, 0.0, 1e-7, np.pi, 3 * np.pi, 7.0])
+    want = np.array([np.pi, np.pi, -np.pi + 1e-9, 0.0, 1e-7, np.pi, np.pi, 7.0 - 2 * np.pi])
+    np.testing.assert_allclose(wrap_angle(angles), want, atol=1e-12)
+    assert all(
+        math.isclose(wrap_angle(float(a)), w, abs_tol=1e-12)
+        for a, w in zip(angles, want, strict=True)
+    )
+    got = wrap_angle(torch.tensor(angles, dtype=torch.float64))
+    np.testing.assert_allclose(got.numpy(), want, atol=1e-12)
+    small = wrap_angle(torch.tensor([1e-6], dtype=torch.float32))  # float32 keeps precision
+    assert abs(float(small[0]) - 1e-6) < 1e-12
+
+
+def test_ctrv_arc_is_the_same_in_numpy_and_torch_and_a_line_without_turning():
+    import torch
+
+    from stylevla.kinematics import ctrv_arc
+
+    t = np.arange(1, 7) * 0.5
+    for w in (0.0, 1e-6, 0.3, -0.8):
+        x, y, h = ctrv_arc(np.full(6, 8.0), np.full(6, w), t)
+        tx, ty, th = ctrv_arc(torch.full((6,), 8.0), torch.full((6,), w), torch.tensor(t))
+        np.testing.assert_allclose([tx.numpy(), ty.numpy(), th.numpy()], [x, y, h], atol=1e-5)
+    x, y, h = ctrv_arc(np.full(6, 8.0), np.zeros(6), t)
+    np.testing.assert_allclose(x, 8.0 * t) and np.testing.assert_allclose(y, 0.0)

@@ -45,15 +45,16 @@ def _trig(arr: Any):
 # --------------------------------------------------------------------------- angles
 def wrap_angle(angle: Any) -> Any:
     """``angle`` wrapped to (−π, π] (π stays π, −π becomes π); numpy arrays, Python floats or
-    torch tensors (via atan2 there, which keeps float32 precision near 0)."""
+    torch tensors (computed in float64 and returned in the tensor's dtype, so float32 keeps its
+    precision near 0 and every library gives the same value)."""
     if isinstance(angle, float | int):
         return math.pi - (math.pi - angle) % (2.0 * math.pi)
     if _is_numpy(angle):
         return np.pi - np.mod(np.pi - np.asarray(angle, dtype=np.float64), 2.0 * np.pi)
     import torch
 
-    w = torch.atan2(torch.sin(angle), torch.cos(angle))
-    return torch.where(w <= -math.pi, w + 2.0 * math.pi, w)
+    wrapped = math.pi - torch.remainder(math.pi - angle.to(torch.float64), 2.0 * math.pi)
+    return wrapped.to(angle.dtype)
 
 
 # --------------------------------------------------------------------------- the paper's equation

@@ -7,8 +7,9 @@ import pyarrow as pa
 import pytest
 
 from stylevla.dataset.instance import HISTORY_STEPS, INSTANCE_SCHEMA
+from stylevla.dataset.rows import future_rows, rollout_rows
 from stylevla.planner.frenet import FrenetStylePlanner, PlannerConfig
-from stylevla.planner.rollout import REPLAN_STEPS, future_rows, rollout_episode
+from stylevla.planner.rollout import REPLAN_STEPS
 from stylevla.scenarios.load import load_episodes
 from stylevla.styles import STYLES
 
@@ -19,7 +20,7 @@ from ..conftest import SHARED_SCENARIOS
 def tutorial_rollout():
     path = next(p for p in SHARED_SCENARIOS if p.stem.startswith("ZAM_Tutorial"))
     ep = load_episodes(path)[0][0]
-    rows, summaries = rollout_episode(ep, PlannerConfig())
+    rows, summaries = rollout_rows(ep, PlannerConfig())
     return ep, rows, summaries
 
 
@@ -62,7 +63,7 @@ def test_stored_counterfactuals_equal_replanning_from_that_state(tutorial_rollou
     ep, rows, _ = tutorial_rollout
     row = next(r for r in rows if r["style"] == "safety" and r["step"] == 2)
     f = row["frame"]
-    rows2, _ = rollout_episode(ep, PlannerConfig(), styles=STYLES)
+    rows2, _ = rollout_rows(ep, PlannerConfig(), styles=STYLES)
     assert rows2 == rows  # deterministic
     planner = FrenetStylePlanner(ep, PlannerConfig(), styles=("comfort",))
     # the state the safety rollout reached: replay its own choices step by step
@@ -78,7 +79,7 @@ def test_stored_counterfactuals_equal_replanning_from_that_state(tutorial_rollou
 
 def test_episode_ends_at_end_of_data(straight_road):
     ep = load_episodes(straight_road())[0][0]
-    rows, summaries = rollout_episode(ep, PlannerConfig(occlusion=False), styles=("default",))
+    rows, summaries = rollout_rows(ep, PlannerConfig(occlusion=False), styles=("default",))
     assert summaries[0].end_reason in {"end_of_data", "goal"}
     assert max(r["time_s"] for r in rows) < ep.last_step * 0.1 + 1e-9
 
@@ -121,6 +122,6 @@ def test_scenarios_whose_route_starts_at_the_ego_plan(case, tmp_path):
     episodes, failures = load_episodes(path)
     assert not failures
     for ep in episodes:
-        rows, summaries = rollout_episode(ep, PlannerConfig(samples=100, occlusion=False))
+        rows, summaries = rollout_rows(ep, PlannerConfig(samples=100, occlusion=False))
         assert rows and {r["style"] for r in rows if r["step"] == 0} == set(STYLES)
         assert all(s.steps > 0 for s in summaries)

@@ -321,9 +321,9 @@ def resolve_scenarios(
 def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> ScenarioOutcome:
     """Process one scenario file (runs in a worker) and write its pending shard; never raises
     an ``Exception`` (a signal's ``BaseException`` passes)."""
+    from stylevla.dataset.rows import rollout_rows
     from stylevla.dataset.store import DatasetStore
     from stylevla.planner.frenet import PlannerConfig
-    from stylevla.planner.rollout import rollout_episode
     from stylevla.scenarios.load import ScenarioError, load_episodes
 
     start = time.perf_counter()
@@ -340,7 +340,7 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
         )
         rows: list[dict] = []
         for episode in episodes:
-            ep_rows, summaries = rollout_episode(episode, planner_config, config.styles)
+            ep_rows, summaries = rollout_rows(episode, planner_config, config.styles)
             rows.extend(ep_rows)
             outcome.episodes.extend(asdict(s) for s in summaries)
         DatasetStore(data_dir).write_pending_shard(task.key, rows)

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
+from stylevla.kinematics import wrap_angle
 from stylevla.planner.collision import CollisionWorld
 from stylevla.scenarios.load import PLANNER_DT, REF_SPACING, EgoState, Episode, extend_polyline
 from stylevla.styles import STYLE_COST_TERMS, STYLES, TABLE_I
@@ -389,7 +390,7 @@ class FrenetStylePlanner:
                     y=gy[choice].copy(),
                     v=traj["v"][choice].copy(),
                     a=np.array(samples[choice].a),
-                    heading=_wrap(gh[choice]),
+                    heading=wrap_angle(gh[choice]),
                     kappa=np.array(samples[choice].kappa),
                 )
             )
@@ -435,10 +436,6 @@ def _is_motorway(episode: Episode) -> bool:
     if typed:
         return typed <= {"highway", "interstate", "accessRamp", "exitRamp", "mainCarriageWay"}
     return episode.desired_speed >= MOTORWAY_SPEED
-
-
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 def _stack(samples: list, attr: str) -> np.ndarray:

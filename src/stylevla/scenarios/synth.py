@@ -49,6 +49,8 @@ from commonroad.scenario.trajectory import Trajectory
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
+from stylevla.kinematics import wrap_angle
+
 __all__ = [
     "DT",
     "EGO_LENGTH",
@@ -94,11 +96,6 @@ _KIND_NAMES = {
 def _cumlen(xy: np.ndarray) -> np.ndarray:
     """Cumulative arc length along a polyline."""
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-
-
-def _wrap(angle: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _unit(angle: float) -> np.ndarray:
@@ -486,7 +483,7 @@ def _junction_routes(net: _NetBuilder, arms: list[_Arm], conns: dict) -> list[tu
 
 
 def _turn(th0: float, th1: float) -> str:
-    d = float(_wrap(th1 - th0))
+    d = float(wrap_angle(th1 - th0))
     return "left" if d > 0.6 else "right" if d < -0.6 else "straight"
 
 
@@ -721,7 +718,7 @@ def _project(path: _Path, xy: np.ndarray, th: np.ndarray) -> tuple[np.ndarray, .
     lat = -rel[:, 0] * np.sin(pth) + rel[:, 1] * np.cos(pth)
     s = idx * path.ds + lon
     ok = (s > -1.0) & (s < path.length + 1.0) & (np.abs(lat) < 8.0)
-    return s, lat, _wrap(th - pth), ok
+    return s, lat, wrap_angle(th - pth), ok
 
 
 # ------------------------------------------------------------------------------- conflict zones
@@ -1482,7 +1479,7 @@ def _parked_row(
         far = all(min(np.linalg.norm(xy - c.a), np.linalg.norm(xy - c.b)) > 8.0 for c in crossings)
         clear = all(np.linalg.norm(xy - o[0]) > 0.5 * (ln + o[2]) + 0.3 for o in out)
         if far and clear:
-            out.append((xy, float(_wrap(th)), ln, wd))
+            out.append((xy, float(wrap_angle(th)), ln, wd))
         s += ln + float(rng.uniform(0.8, 2.5))
 
 
@@ -1653,7 +1650,7 @@ def _dynamic_obstacle(oid: int, tr: _Track) -> DynamicObstacle:
     th = np.unwrap(tr.th)
     acc = np.gradient(tr.v, DT) if len(tr.v) > 1 else np.zeros(1)
     yaw = np.gradient(th, DT) if len(th) > 1 else np.zeros(1)
-    ori = _wrap(th)
+    ori = wrap_angle(th)
     shape = Rectangle(float(tr.length), float(tr.width))
     init = InitialState(
         position=tr.xy[0].copy(),
@@ -1701,7 +1698,7 @@ def _goal_shape(world: _World, ego: _Ego) -> Shape:
     idx = np.arange(path.index(lo), path.index(hi) + 1)
     if np.ptp(path.th[idx]) < 1e-3:
         xy, th = path.pose(0.5 * (lo + hi))
-        return Rectangle(float(hi - lo), LANE_WIDTH, xy, float(_wrap(th)))
+        return Rectangle(float(hi - lo), LANE_WIDTH, xy, float(wrap_angle(th)))
     left, _, right = _band(path.xy[idx], path.th[idx], 0.5 * LANE_WIDTH, -0.5 * LANE_WIDTH)
     return Polygon(np.vstack([left, right[::-1]]))
 
@@ -1712,7 +1709,7 @@ def _planning_problem(
     xy, th = world.paths[ego.path].pose(ego.s)
     initial = InitialState(
         position=xy,
-        orientation=float(_wrap(th)),
+        orientation=float(wrap_angle(th)),
         velocity=float(ego.v),
         acceleration=0.0,
         yaw_rate=0.0,
