@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-#: Δt between states of a model answer / planning instance future (2 Hz).
-KINEMATIC_DT = 0.5
-#: Integration steps per ``KINEMATIC_DT`` of the CTRA model.
+from stylevla.constants import FUTURE_DT  # the 2 Hz step (Δt of the paper's equation)
+
+#: Integration steps per ``FUTURE_DT`` of the CTRA model.
 CTRA_SUBSTEPS = 50
 
 
@@ -59,7 +59,7 @@ def wrap_angle(angle: Any) -> Any:
 
 # --------------------------------------------------------------------------- the paper's equation
 def extrapolate_positions(
-    x: Any, y: Any, v: Any, a: Any, heading: Any, dt: float = KINEMATIC_DT
+    x: Any, y: Any, v: Any, a: Any, heading: Any, dt: float = FUTURE_DT
 ) -> tuple[Any, Any]:
     """Next positions predicted from states ``(x, y, v, a, heading)`` (any matching shapes)."""
     cos, sin = _trig(heading)
@@ -68,7 +68,7 @@ def extrapolate_positions(
     return x + step * c, y + step * s
 
 
-def consistency_errors(states: Any, initial: Any | None = None, dt: float = KINEMATIC_DT) -> Any:
+def consistency_errors(states: Any, initial: Any | None = None, dt: float = FUTURE_DT) -> Any:
     """Distance between each position and the one extrapolated from the previous state.
 
     ``states``: (..., T, 5) as ``[x, y, v, a, heading]``. With ``initial`` (..., 5), the current
@@ -139,7 +139,7 @@ def constant_velocity_positions(x: Any, y: Any, v: Any, heading: Any, t: Any) ->
     return x + v * cos(heading) * t, y + v * sin(heading) * t
 
 
-def constant_velocity(state: np.ndarray, steps: int, dt: float = KINEMATIC_DT) -> np.ndarray:
+def constant_velocity(state: np.ndarray, steps: int, dt: float = FUTURE_DT) -> np.ndarray:
     """(T, 5) ``[x, y, v, a, heading]`` from ``state``: the current speed kept along the
     heading (a = 0)."""
     x, y, v, _, h = (float(c) for c in state)
@@ -150,7 +150,7 @@ def constant_velocity(state: np.ndarray, steps: int, dt: float = KINEMATIC_DT) -
     return np.array(rows, dtype=np.float64)
 
 
-def constant_acceleration(state: np.ndarray, steps: int, dt: float = KINEMATIC_DT) -> np.ndarray:
+def constant_acceleration(state: np.ndarray, steps: int, dt: float = FUTURE_DT) -> np.ndarray:
     """(T, 5) from ``state``: the current acceleration along the heading (the paper's equation
     chained), stopping at v = 0 instead of reversing (a = 0 from then on)."""
     x, y, v, a, h = (float(c) for c in state)
@@ -171,7 +171,7 @@ def ctra(
     state: np.ndarray,
     yaw_rate: float,
     steps: int,
-    dt: float = KINEMATIC_DT,
+    dt: float = FUTURE_DT,
     substeps: int = CTRA_SUBSTEPS,
 ) -> np.ndarray:
     """(T, 5) from ``state``: constant turn rate ``yaw_rate`` and acceleration, integrated with

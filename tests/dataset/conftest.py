@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from stylevla.dataset.features import trajectory_features
-from stylevla.dataset.instance import FUTURE_DT, HISTORY_DT, HISTORY_STEPS, make_instance_id
+from stylevla.dataset.instance import FUTURE_DT, HISTORY_STEPS, STEP_DT, make_instance_id
 from stylevla.styles import STYLES
 
 
@@ -31,7 +31,7 @@ def make_row(
     speed = v + a * t
     x = v * t + 0.5 * a * t * t
     future = np.stack([t, x, np.zeros_like(t), speed, np.full_like(t, a), np.zeros_like(t)], 1)
-    th = (np.arange(HISTORY_STEPS) - (HISTORY_STEPS - 1)) * HISTORY_DT
+    th = (np.arange(HISTORY_STEPS) - (HISTORY_STEPS - 1)) * STEP_DT
     history = np.stack([th, v * th, 0 * th, np.full_like(th, v), 0 * th, 0 * th], 1)
     if features is None:
         features = trajectory_features(speed, np.full_like(t, a), FUTURE_DT).tolist()

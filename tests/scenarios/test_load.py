@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from stylevla.scenarios.load import PLANNER_DT, ScenarioError, load_episodes
+from stylevla.scenarios.load import STEP_DT, ScenarioError, load_episodes
 
 from ..conftest import SHARED_SCENARIOS
 
@@ -42,7 +42,7 @@ def test_time_step_resampling_matches_between_0_1_and_0_2(straight_road):
     """The same 8 s of traffic stored at 0.1 s and at 0.2 s gives the same 0.1 s table."""
     fine = load_episodes(straight_road("fine.xml", dt=0.1))[0][0]
     coarse = load_episodes(straight_road("coarse.xml", dt=0.2))[0][0]
-    assert coarse.last_step == fine.last_step == round(8.0 / PLANNER_DT)
+    assert coarse.last_step == fine.last_step == round(8.0 / STEP_DT)
     n = fine.last_step + 1
     assert np.allclose(coarse.obstacles.x[0, :n], fine.obstacles.x[0, :n], atol=1e-4)
     assert np.allclose(coarse.obstacles.v[0, :n], fine.obstacles.v[0, :n], atol=1e-6)

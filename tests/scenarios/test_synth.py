@@ -24,10 +24,10 @@ from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
 from commonroad_route_planner.route_planner import RoutePlanner
 
 from stylevla.scenarios.synth import (
-    DT,
     EGO_LENGTH,
     EGO_WIDTH,
     SOURCE,
+    STEP_DT,
     SYNTHETIC_KINDS,
     synthetic_scenario,
     write_synthetic,
@@ -100,7 +100,7 @@ def test_files_are_valid_commonroad_and_round_trip(loaded: list[Loaded]) -> None
         assert path.name == f"{scenario.scenario_id}.xml"
         assert str(ScenarioID.from_benchmark_id(path.stem, "2020a")) == path.stem
         assert scenario.scenario_id.country_id == "ZAM"
-        assert scenario.dt == pytest.approx(DT)
+        assert scenario.dt == pytest.approx(STEP_DT)
         assert scenario.source == SOURCE
         assert scenario.lanelet_network.lanelets and scenario.dynamic_obstacles
         assert problem.initial_state.time_step == 0
@@ -150,7 +150,7 @@ def test_different_seeds_give_different_traffic(loaded: list[Loaded], tmp_path: 
 def test_duration_and_trajectories_cover_it(loaded: list[Loaded]) -> None:
     for _, scenario, problem in loaded:
         horizon = _horizon(problem)
-        assert 20.0 <= horizon * DT <= 40.0
+        assert 20.0 <= horizon * STEP_DT <= 40.0
         assert problem.goal.state_list[0].time_step == Interval(0, horizon)
         ends = [o.prediction.final_time_step for o in scenario.dynamic_obstacles]
         assert max(ends) == horizon
@@ -231,7 +231,7 @@ def test_traffic_is_smooth(loaded: list[Loaded]) -> None:
             assert speeds.min() >= 0.0 and speeds.max() <= 21.0
             assert np.abs(accels).max() <= 8.0
             steps = np.hypot(*np.diff([s.position for s in states], axis=0).T)
-            assert steps.max() <= 21.0 * DT  # no jumps
+            assert steps.max() <= 21.0 * STEP_DT  # no jumps
 
 
 def test_population_mix(loaded: list[Loaded]) -> None:

@@ -36,7 +36,7 @@ from torch import Tensor, nn
 from stylevla.compact.prompt_inputs import HISTORY_FEATURES, STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 from stylevla.dataset.instance import HISTORY_STEPS
-from stylevla.kinematics import KINEMATIC_DT, ctrv_arc, wrap_angle
+from stylevla.kinematics import FUTURE_DT, ctrv_arc, wrap_angle
 
 #: Floor of a state feature's std, and the range standardised features are clipped to: a
 #: feature (nearly) constant in training (a rare agent type, a goal flag) must not turn into a
@@ -141,7 +141,7 @@ def apply_cruise(states: Tensor, gate_logit: Tensor | None, current_speed: Tenso
 
 
 def motion_prior(
-    current_speed: Tensor, yaw_rate: Tensor, horizon_steps: int, dt: float = KINEMATIC_DT
+    current_speed: Tensor, yaw_rate: Tensor, horizon_steps: int, dt: float = FUTURE_DT
 ) -> Tensor:
     """(B, T, 5) rollout at constant speed and turn rate (CTRV, ``kinematics.ctrv_arc``) in the
     ego frame: the arc x = v sin(ωt)/ω, y = v (1 − cos ωt)/ω, heading ωt (a straight line as
@@ -164,7 +164,7 @@ def kinematic_rollout(
     yaw_rate_now: Tensor,
     accel: Tensor,
     yaw_rate: Tensor,
-    dt: float = KINEMATIC_DT,
+    dt: float = FUTURE_DT,
     substeps: int = ROLLOUT_SUBSTEPS,
 ) -> Tensor:
     """(B, T, 5) states in the ego frame from controls at the 2 Hz marks: acceleration and yaw

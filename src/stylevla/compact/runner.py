@@ -31,7 +31,7 @@ from stylevla.compact.train import load_model, load_model_template, predict_phys
 from stylevla.eval.runners.base import Runner, RunnerContext, decode_data_url, last_user_turn
 from stylevla.eval.samples import EvalSample
 from stylevla.export.answer import format_states
-from stylevla.kinematics import KINEMATIC_DT
+from stylevla.kinematics import FUTURE_DT
 from stylevla.train.data import Normalizer
 
 
@@ -75,7 +75,7 @@ class CompactRunner(Runner):
             )
         out = pred.numpy().astype(np.float64)
         steps = self.model.config.horizon_steps
-        asked = {round(float(h) / KINEMATIC_DT) for h in batch.horizons if np.isfinite(h)}
+        asked = {round(float(h) / FUTURE_DT) for h in batch.horizons if np.isfinite(h)}
         if asked - {steps}:
             raise ValueError(
                 f"the prompt asks for {sorted(asked)} states; this model predicts {steps}"

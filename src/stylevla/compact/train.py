@@ -56,7 +56,7 @@ from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
 from stylevla.export.llava import export_template, read_export_meta
 from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate, load_template, save_template
-from stylevla.kinematics import KINEMATIC_DT
+from stylevla.kinematics import FUTURE_DT
 from stylevla.train.config import COMPACT_MODEL, config_from_dict, load_config_dict
 from stylevla.train.data import NORMALIZER_NAME, Normalizer
 from stylevla.train.figures import plot_train_dynamics, read_log
@@ -135,13 +135,13 @@ class CompactConfig:
             raise ValueError(f"mirror_prob must be in [0, 1], got {self.mirror_prob}")
         if self.subset is not None and self.subset <= 0:
             raise ValueError(f"subset must be > 0 or null, got {self.subset}")
-        steps = self.horizon / KINEMATIC_DT
+        steps = self.horizon / FUTURE_DT
         if self.horizon <= 0 or abs(steps - round(steps)) > 1e-6:
-            raise ValueError(f"horizon must be a positive multiple of {KINEMATIC_DT} s")
+            raise ValueError(f"horizon must be a positive multiple of {FUTURE_DT} s")
 
     @property
     def horizon_steps(self) -> int:
-        return round(self.horizon / KINEMATIC_DT)
+        return round(self.horizon / FUTURE_DT)
 
     def model_config(self) -> CompactModelConfig:
         """The network's config: every ``CompactModelConfig`` field this config carries."""

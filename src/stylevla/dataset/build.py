@@ -44,7 +44,9 @@ BUNDLED = "bundled"
 #: 1 (no field): the first. 2: ego history before the episode start in time order (it was
 #: stored newest first), reference path extended 20 m behind its start and kinks of the route
 #: smoothed (both gave "outside of projection domain"), each content / scenario id planned once.
-BUILD_VERSION = 2
+#: 3: one ego footprint (4.508 × 1.61 m, stylevla.constants) for the occlusion model and the
+#: synthetic generator too (they used 4.5 × 1.8), headings wrapped to (−π, π].
+BUILD_VERSION = 3
 #: Default wall-clock limit per scenario file [s] and memory cap per worker process [GiB]. The
 #: slowest real files of the corpus take about a minute on a loaded 2-core machine; a worker
 #: holds about 250 MB.

@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import pyarrow as pa
 
+from stylevla.constants import FUTURE_DT, STEP_DT  # noqa: F401  (the contract's time steps)
 from stylevla.styles import STYLES
 
-HISTORY_DT = 0.1
-HISTORY_STEPS = 6  # t = -0.5 ... 0.0
-FUTURE_DT = 0.5
+HISTORY_STEPS = 6  # t = -0.5 ... 0.0 at STEP_DT
 MAX_AGENTS = 10
 AGENT_RADIUS = 30.0
 STATE_COLUMNS = ("t", "x", "y", "v", "a", "heading")

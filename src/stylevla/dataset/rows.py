@@ -28,7 +28,7 @@ from stylevla.dataset.instance import (
 from stylevla.kinematics import wrap_angle
 from stylevla.planner.frenet import FrenetStylePlanner, PlannerConfig
 from stylevla.planner.rollout import EpisodeSummary, PlanningStep, rollout_episode
-from stylevla.scenarios.load import PLANNER_DT, EgoState, Episode
+from stylevla.scenarios.load import STEP_DT, EgoState, Episode
 from stylevla.styles import STYLES
 
 
@@ -60,8 +60,8 @@ def ego_frame(state: EgoState):
 def future_rows(traj: TrajectoryLike, state: EgoState, horizon_s: float) -> list[list[float]]:
     """The trajectory at 2 Hz in the ego frame: rows [t, x, y, v, a, heading] for t = 0.5 … H."""
     xy, heading = ego_frame(state)
-    stride = round(FUTURE_DT / PLANNER_DT)
-    idx = np.arange(stride, round(horizon_s / PLANNER_DT) + 1, stride)
+    stride = round(FUTURE_DT / STEP_DT)
+    idx = np.arange(stride, round(horizon_s / STEP_DT) + 1, stride)
     x, y = xy(traj.x[idx], traj.y[idx])
     h = heading(traj.heading[idx])
     return [
@@ -86,8 +86,8 @@ def history_rows(executed: list[EgoState], state: EgoState) -> list[list[float]]
     padding = [
         EgoState(
             time_step=first.time_step - k,
-            x=first.x - first.v * k * PLANNER_DT * math.cos(first.heading),
-            y=first.y - first.v * k * PLANNER_DT * math.sin(first.heading),
+            x=first.x - first.v * k * STEP_DT * math.cos(first.heading),
+            y=first.y - first.v * k * STEP_DT * math.sin(first.heading),
             heading=first.heading,
             v=first.v,
             a=0.0,
@@ -97,7 +97,7 @@ def history_rows(executed: list[EgoState], state: EgoState) -> list[list[float]]
     past = [*padding, *past]
     rows = []
     for i, s in enumerate(past):
-        t = (i - (HISTORY_STEPS - 1)) * PLANNER_DT
+        t = (i - (HISTORY_STEPS - 1)) * STEP_DT
         x, y = xy(s.x, s.y)
         rows.append(
             [round(t, 3), float(x), float(y), float(s.v), float(s.a), float(heading(s.heading))]
@@ -147,8 +147,8 @@ def goal_row(episode: Episode, state: EgoState) -> dict:
         polygon = [[float(a), float(b)] for a, b in zip(px, py, strict=True)]
     rel = None
     if g.time_steps is not None:
-        lo = (g.time_steps[0] - state.time_step) * PLANNER_DT
-        hi = (g.time_steps[1] - state.time_step) * PLANNER_DT if g.time_steps[1] < 1e5 else None
+        lo = (g.time_steps[0] - state.time_step) * STEP_DT
+        hi = (g.time_steps[1] - state.time_step) * STEP_DT if g.time_steps[1] < 1e5 else None
         rel = (lo, hi)
     return {
         "kind": g.kind,
@@ -189,8 +189,8 @@ def instance_row(
         rows = future_rows(trajectories[other], state, horizon_s)
         others[other] = rows
         gaps[other] = _ade(future, rows)
-    n = round(horizon_s / PLANNER_DT) + 1
-    features = trajectory_features(traj.v[:n], traj.a[:n], PLANNER_DT)
+    n = round(horizon_s / STEP_DT) + 1
+    features = trajectory_features(traj.v[:n], traj.a[:n], STEP_DT)
     return {
         "instance_id": make_instance_id(
             episode.scenario_id, episode.planning_problem_id, style, step
@@ -199,7 +199,7 @@ def instance_row(
         "planning_problem_id": episode.planning_problem_id,
         "style": style,
         "step": step,
-        "time_s": round(state.time_step * PLANNER_DT, 3),
+        "time_s": round(state.time_step * STEP_DT, 3),
         "source": episode.source,
         "source_sha256": episode.source_sha256,
         "horizon_s": float(horizon_s),

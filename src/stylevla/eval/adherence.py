@@ -37,7 +37,7 @@ from stylevla.dataset.features import trajectory_features
 from stylevla.dataset.instance import CONFORMANCE_THRESHOLD
 from stylevla.eval.command_response import FEATURES as RESPONSE_FEATURES
 from stylevla.eval.command_response import case_summary, trajectory_response_features
-from stylevla.kinematics import KINEMATIC_DT
+from stylevla.kinematics import FUTURE_DT
 from stylevla.styles import STYLES
 
 #: Features of the contrast test, in report order.
@@ -49,7 +49,7 @@ CONTRAST_TOL: dict[str, float] = {"rms_jerk": 0.05, "mean_velocity": 0.05, "min_
 
 # --------------------------------------------------------------------------- features
 def prediction_features(
-    states: np.ndarray, valid: np.ndarray | None = None, dt: float = KINEMATIC_DT
+    states: np.ndarray, valid: np.ndarray | None = None, dt: float = FUTURE_DT
 ) -> np.ndarray:
     """Stage-2 features (N, 6) of trajectories (N, T, 5), from their 2 Hz ``v`` and ``a``.
 
@@ -193,7 +193,7 @@ def style_adherence(
 
 # --------------------------------------------------------------------------- contrast
 def min_obstacle_distance(
-    states: np.ndarray, agents: Sequence[Mapping[str, Any]], dt: float = KINEMATIC_DT
+    states: np.ndarray, agents: Sequence[Mapping[str, Any]], dt: float = FUTURE_DT
 ) -> np.ndarray:
     """Smallest centre-to-centre distance (...) between trajectories (..., T, 5) and the agents
     moved at constant velocity over the same steps (ego frame); ``inf`` without agents."""
@@ -209,7 +209,7 @@ _RESPONSE_INDEX = {
 
 
 def contrast_features(
-    states: np.ndarray, agents: Sequence[Mapping[str, Any]], dt: float = KINEMATIC_DT
+    states: np.ndarray, agents: Sequence[Mapping[str, Any]], dt: float = FUTURE_DT
 ) -> np.ndarray:
     """(..., 3) ``CONTRAST_FEATURES`` of trajectories (..., T, 5): RMS jerk from the 2 Hz
     accelerations, mean speed, and minimum distance to the agents (constant velocity)."""
@@ -292,7 +292,7 @@ def scene_contrast(
     style_futures: Sequence[Mapping[str, Any]],
     agents: Sequence[Sequence[Mapping[str, Any]]],
     styles: Sequence[str] = STYLES,
-    dt: float = KINEMATIC_DT,
+    dt: float = FUTURE_DT,
 ) -> dict[str, Any]:
     """``style_contrast`` from export samples: predictions (N, T, 5), each sample's
     ``meta.style_futures`` ({style: T×5 or None}) and ``meta.agents``."""

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from stylevla.eval.counterfactual import DISTINCT_ADE_M, pairwise_ade
-from stylevla.kinematics import KINEMATIC_DT, constant_velocity_positions
+from stylevla.kinematics import FUTURE_DT, constant_velocity_positions
 from stylevla.styles import STYLES
 
 #: Features of the command-response test, in report order.
@@ -96,7 +96,7 @@ def agent_positions(agents: Sequence[Mapping[str, Any]], steps: int, dt: float) 
 def trajectory_response_features(
     states: np.ndarray,
     agents: Sequence[Mapping[str, Any]] = (),
-    dt: float = KINEMATIC_DT,
+    dt: float = FUTURE_DT,
 ) -> np.ndarray:
     """(..., F) ``FEATURES`` of trajectories (..., T, 5) that share one agent table (ego frame);
     the clearance is ``inf`` without agents, every feature NaN for a NaN trajectory."""
@@ -126,7 +126,7 @@ def trajectory_response_features(
 
 
 def response_features(
-    states: np.ndarray, agents: Sequence[Sequence[Mapping[str, Any]]], dt: float = KINEMATIC_DT
+    states: np.ndarray, agents: Sequence[Sequence[Mapping[str, Any]]], dt: float = FUTURE_DT
 ) -> np.ndarray:
     """(S, K, F) features of (S, K, T, 5) trajectories, each state with its own agents."""
     states = np.asarray(states, dtype=np.float64)

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from stylevla.kinematics import KINEMATIC_DT, consistency_errors, wrap_angle
+from stylevla.kinematics import FUTURE_DT, consistency_errors, wrap_angle
 
 #: Keys of ``per_sample_metrics``' result, in report order.
 METRIC_KEYS: tuple[str, ...] = ("ade", "fde", "psr", "mr", "kce", "mae_v", "mae_heading")
@@ -41,7 +41,7 @@ def per_sample_metrics(
     gt: np.ndarray,
     valid: np.ndarray,
     current: np.ndarray,
-    dt: float = KINEMATIC_DT,
+    dt: float = FUTURE_DT,
 ) -> dict[str, np.ndarray]:
     """ADE, FDE, PSR, MR, KCE, MAE_v and MAE_heading of every sample, shape ``pred.shape[:-2]``.
 

@@ -28,7 +28,7 @@ from matplotlib.lines import Line2D
 from stylevla.export.llava import export_template
 from stylevla.export.prompt_parse import parse_prompt
 from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
-from stylevla.kinematics import KINEMATIC_DT
+from stylevla.kinematics import FUTURE_DT
 from stylevla.styles import STYLES
 
 #: Width of the BEV image in metres (30 m radius).
@@ -178,7 +178,7 @@ def error_vs_horizon(runs: Sequence[dict[str, Any]], out_path: str | Path) -> Pa
         if d.size == 0:
             ax.plot([], [], color=col, label=f"{run['model']}* (nothing generated)")
             continue
-        t = np.arange(1, d.shape[1] + 1) * KINEMATIC_DT
+        t = np.arange(1, d.shape[1] + 1) * FUTURE_DT
         ax.plot(t, d.mean(axis=0), "-o", color=col, ms=3, label=str(run["model"]))
     ax.set_xlabel("horizon (s)")
     ax.set_ylabel("mean displacement error (m)")

@@ -518,12 +518,12 @@ def _write_style_filters(out_dir: Path, train: Sequence[Mapping[str, Any]], seed
     from stylevla.dataset.conformance import fit_filters, save_filters
     from stylevla.dataset.features import trajectory_features
     from stylevla.dataset.instance import CONFORMANCE_THRESHOLD
-    from stylevla.kinematics import KINEMATIC_DT
+    from stylevla.kinematics import FUTURE_DT
 
     by_style: dict[str, list[np.ndarray]] = {}
     for s in train:
         states = np.asarray(s["eval"]["style_futures"][s["style"]], dtype=float)
-        feats = trajectory_features(states[:, 2], states[:, 3], KINEMATIC_DT)
+        feats = trajectory_features(states[:, 2], states[:, 3], FUTURE_DT)
         by_style.setdefault(s["style"], []).append(feats)
     if not by_style:
         return

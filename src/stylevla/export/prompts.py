@@ -33,9 +33,9 @@ import numpy as np
 from stylevla.dataset.instance import (
     AGENT_RADIUS,
     FUTURE_DT,
-    HISTORY_DT,
     HISTORY_STEPS,
     MAX_AGENTS,
+    STEP_DT,
 )
 from stylevla.dataset.store import atomic_write_json
 from stylevla.export.answer import format_number
@@ -282,8 +282,8 @@ def common_values(horizon: float) -> dict[str, str]:
     """The values of the placeholders that do not depend on the row (history, radius, horizon)."""
     n_states = round(horizon / FUTURE_DT)
     return {
-        "history_s": _num(HISTORY_DT * (HISTORY_STEPS - 1), 1),
-        "history_hz": f"{round(1.0 / HISTORY_DT):d}",
+        "history_s": _num(STEP_DT * (HISTORY_STEPS - 1), 1),
+        "history_hz": f"{round(1.0 / STEP_DT):d}",
         "radius": f"{AGENT_RADIUS:g}",
         "max_agents": str(MAX_AGENTS),
         "horizon": _num(horizon, 1),

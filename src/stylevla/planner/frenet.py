@@ -27,9 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
+from stylevla.constants import EGO_LENGTH, EGO_WIDTH
 from stylevla.kinematics import wrap_angle
 from stylevla.planner.collision import CollisionWorld
-from stylevla.scenarios.load import PLANNER_DT, REF_SPACING, EgoState, Episode, extend_polyline
+from stylevla.scenarios.load import REF_SPACING, STEP_DT, EgoState, Episode, extend_polyline
 from stylevla.styles import STYLE_COST_TERMS, STYLES, TABLE_I
 
 #: Straight extension of the reference path behind its start [m]. commonroad-route-planner starts
@@ -53,8 +54,8 @@ _FRENETIX_TERMS = (
 class VehicleParams:
     """BMW 320i of commonroad-vehicle-models (vehicle 2), as Frenetix uses by default."""
 
-    length: float = 4.508
-    width: float = 1.61
+    length: float = EGO_LENGTH
+    width: float = EGO_WIDTH
     wheelbase: float = 2.579
     rear_axle_offset: float = 1.4227  # vehicle centre -> rear axle
     a_max: float = 11.5
@@ -81,7 +82,7 @@ class PlannerConfig:
 
     @property
     def n_steps(self) -> int:
-        return round(self.horizon_s / PLANNER_DT)
+        return round(self.horizon_s / STEP_DT)
 
     def grid_sizes(self) -> tuple[int, int, int]:
         """(end times, velocities, lateral offsets) giving about ``samples`` candidates."""
@@ -157,7 +158,7 @@ class FrenetStylePlanner:
         self.weights = style_weight_matrix(styles)
         veh = self.config.vehicle
         self._frenetix = frenetix
-        self.handler = frenetix.TrajectoryHandler(dt=PLANNER_DT)
+        self.handler = frenetix.TrajectoryHandler(dt=STEP_DT)
         for check in (
             ff.CheckYawRateConstraint(
                 deltaMax=veh.delta_max, wheelbase=veh.wheelbase, wholeTrajectory=False
@@ -271,7 +272,7 @@ class FrenetStylePlanner:
                 "velocity_offset",
                 1.0,
                 float(self.episode.desired_speed),
-                PLANNER_DT,
+                STEP_DT,
                 self.config.t_min,
                 False,
                 2,
@@ -356,7 +357,7 @@ class FrenetStylePlanner:
             occ = self._occlusion_model(state, ref_index)
             xy = np.stack([gx, gy], axis=-1)
             costs[:, COST_TERMS.index("phantom_risk")] = occ.phantom_risk(
-                xy, gh, traj["v"], PLANNER_DT
+                xy, gh, traj["v"], STEP_DT
             )
             costs[:, COST_TERMS.index("visibility_seeking")] = occ.visibility_seeking(xy[:, -1, :])
         timings["occlusion"] = time.perf_counter() - t2
@@ -455,5 +456,5 @@ def _candidate_arrays(samples: list, rear_offset: float) -> dict[str, np.ndarray
     v = _stack(samples, "v")
     x = x + rear_offset * np.cos(heading)
     y = y + rear_offset * np.sin(heading)
-    t = np.arange(x.shape[1]) * PLANNER_DT
+    t = np.arange(x.shape[1]) * STEP_DT
     return {"t": t, "x": x, "y": y, "heading": heading, "v": v}

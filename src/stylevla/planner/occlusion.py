@@ -36,6 +36,8 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
+from stylevla.constants import EGO_LENGTH, EGO_WIDTH
+
 __all__ = ["OcclusionConfig", "OcclusionModel", "Phantom", "SensorConfig"]
 
 _TWO_PI = 2.0 * math.pi
@@ -60,8 +62,8 @@ class OcclusionConfig:
     """Parameters of phantom placement, phantom risk and visibility seeking (docs/occlusion.md)."""
 
     # --- ego vehicle (collision geometry, harm) ---
-    ego_length: float = 4.5
-    ego_width: float = 1.8
+    ego_length: float = EGO_LENGTH
+    ego_width: float = EGO_WIDTH
     ego_mass: float = 1500.0
     # --- phantom pedestrian ---
     ped_speed: float = 1.5

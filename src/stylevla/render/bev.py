@@ -42,7 +42,7 @@ from stylevla.render.markings import (
     stop_line,
 )
 from stylevla.render.scene import RenderScene
-from stylevla.scenarios.load import PLANNER_DT, ObstacleTable
+from stylevla.scenarios.load import STEP_DT, ObstacleTable
 
 __all__ = [
     "BACKGROUND_COLOR",
@@ -255,7 +255,7 @@ class BevRenderer:
         lanelet_network: LaneletNetwork,
         size: int = BEV_SIZE,
         radius_m: float = BEV_RADIUS_M,
-        scenario_dt: float = PLANNER_DT,
+        scenario_dt: float = STEP_DT,
     ) -> None:
         self.network = lanelet_network
         self.size = int(size)
@@ -477,7 +477,7 @@ class BevRenderer:
         tl = self._lights.get(tl_id)
         if tl is None or tl.active is False:
             return None
-        step = round(scene.time_step * PLANNER_DT / self.scenario_dt)
+        step = round(scene.time_step * STEP_DT / self.scenario_dt)
         try:
             state = tl.get_state_at_time_step(step)
         except Exception:  # no cycle: fall back to the light's listed colours

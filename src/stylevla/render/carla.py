@@ -45,12 +45,12 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from stylevla.scenarios.load import PLANNER_DT, Episode, file_sha256
+from stylevla.scenarios.load import STEP_DT, Episode, file_sha256
 
 log = logging.getLogger(__name__)
 
 #: Simulation step of the replay: the CommonRoad grid every episode is normalised to.
-FIXED_DELTA_S = PLANNER_DT
+FIXED_DELTA_S = STEP_DT
 #: First line after the XML declaration of a converted file; the cache key lives here.
 _MARKER = "stylevla-opendrive source_sha256={sha} converter=crdesigner-{version}"
 _CONVERT_LOCK = threading.Lock()  # crdesigner's converter keeps its state in class attributes
@@ -647,7 +647,7 @@ def group_by_time(rows: Sequence[dict]) -> dict[int, list[dict]]:
     """Instance rows keyed by their time step on the 0.1 s grid (``replay``'s input)."""
     out: dict[int, list[dict]] = {}
     for row in rows:
-        out.setdefault(round(float(row["time_s"]) / PLANNER_DT), []).append(row)
+        out.setdefault(round(float(row["time_s"]) / STEP_DT), []).append(row)
     return out
 
 

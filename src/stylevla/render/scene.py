@@ -14,11 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 from commonroad.scenario.lanelet import LaneletNetwork
 
-from stylevla.scenarios.load import PLANNER_DT, EgoState, Episode, GoalSpec, ObstacleTable
+from stylevla.constants import EGO_LENGTH, EGO_WIDTH
+from stylevla.scenarios.load import STEP_DT, EgoState, Episode, GoalSpec, ObstacleTable
 
-#: Ego vehicle size drawn by renderers (the planner's BMW 320i).
-EGO_LENGTH = 4.508
-EGO_WIDTH = 1.61
+#: Ego vehicle height drawn by the 3D renderers (length and width: ``stylevla.constants``).
 EGO_HEIGHT = 1.45
 
 
@@ -84,7 +83,7 @@ def scene_for_instance(episode: Episode, row: dict) -> RenderScene:
     hist = np.asarray(row["ego_history"], dtype=float)
     px, py = ego_frame_to_world(hist[:, 1], hist[:, 2], frame)
     ego = EgoState(
-        time_step=round(row["time_s"] / PLANNER_DT),
+        time_step=round(row["time_s"] / STEP_DT),
         x=float(frame["x0"]),
         y=float(frame["y0"]),
         heading=float(frame["theta0"]),

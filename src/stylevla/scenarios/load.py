@@ -26,7 +26,8 @@ from commonroad.planning.planning_problem import PlanningProblem
 from commonroad.scenario.obstacle import DynamicObstacle
 from commonroad.scenario.scenario import Scenario
 
-PLANNER_DT = 0.1
+from stylevla.constants import STEP_DT  # the 0.1 s grid every episode is resampled to
+
 #: Speed assumed when nothing in the file says how fast to drive (50 km/h).
 DEFAULT_DESIRED_SPEED = 13.89
 #: Episode length used when neither obstacles nor the goal bound it.
@@ -254,7 +255,7 @@ def _resample(t: np.ndarray, r: np.ndarray, n_steps: int) -> np.ndarray:
     out = np.full((n_steps, 4), np.nan)
     if len(t) == 0:
         return out
-    grid = np.arange(n_steps) * PLANNER_DT
+    grid = np.arange(n_steps) * STEP_DT
     inside = (grid >= t[0] - 1e-9) & (grid <= t[-1] + 1e-9)
     if len(t) == 1:
         out[inside] = r[0]
@@ -327,7 +328,7 @@ def _last_obstacle_step(scenario: Scenario) -> int | None:
             else obs.initial_state.time_step
         )
         final = _centre(final)
-        step = round(float(final) * float(scenario.dt) / PLANNER_DT)
+        step = round(float(final) * float(scenario.dt) / STEP_DT)
         last = step if last is None else max(last, step)
     return last
 
@@ -341,7 +342,7 @@ def _interval_steps(value, dt: float) -> tuple[int, int] | None:
         lo = hi = float(value)
     if not math.isfinite(hi):
         hi = 1e6
-    return round(lo * dt / PLANNER_DT), round(hi * dt / PLANNER_DT)
+    return round(lo * dt / STEP_DT), round(hi * dt / STEP_DT)
 
 
 def _shape_geometry(shape: Shape) -> shapely.Geometry:
@@ -488,7 +489,7 @@ def _initial_state(scenario: Scenario, problem: PlanningProblem) -> EgoState:
     pos = _centre(st.position)
     ts = _centre(st.time_step)
     return EgoState(
-        time_step=round(float(ts) * float(scenario.dt) / PLANNER_DT),
+        time_step=round(float(ts) * float(scenario.dt) / STEP_DT),
         x=float(pos[0]),
         y=float(pos[1]),
         heading=float(_centre(st.orientation)),
@@ -645,15 +646,15 @@ def _episode(
     elif goal.time_steps is not None and goal.time_steps[1] < 1e5:
         last = max(goal.time_steps[1], initial.time_step + 1)
     else:
-        last = initial.time_step + round(DEFAULT_DURATION_S / PLANNER_DT)
+        last = initial.time_step + round(DEFAULT_DURATION_S / STEP_DT)
     if goal.kind == "route_end":
         # a point along the route the ego could reach by the end of the episode
-        reach = max(initial.v, 1.0) * (last - initial.time_step) * PLANNER_DT
+        reach = max(initial.v, 1.0) * (last - initial.time_step) * STEP_DT
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref, axis=0).T))])
         i0 = int(np.argmin(np.hypot(*(ref - initial.xy).T)))
         target = min(s[i0] + reach, s[-1] - v_max * horizon_s - 10.0)
         goal.center = np.array([np.interp(target, s, ref[:, 0]), np.interp(target, s, ref[:, 1])])
-    n_steps = max(last, initial.time_step) + round(horizon_s / PLANNER_DT) + 1
+    n_steps = max(last, initial.time_step) + round(horizon_s / STEP_DT) + 1
     return Episode(
         scenario_id=str(scenario.scenario_id),
         planning_problem_id=pp_id,

@@ -49,14 +49,15 @@ from commonroad.scenario.trajectory import Trajectory
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
+from stylevla.constants import EGO_LENGTH, EGO_WIDTH, STEP_DT
 from stylevla.kinematics import wrap_angle
 
 __all__ = [
-    "DT",
     "EGO_LENGTH",
     "EGO_WIDTH",
     "LANE_WIDTH",
     "SOURCE",
+    "STEP_DT",
     "SYNTHETIC_KINDS",
     "synthetic_scenario",
     "write_synthetic",
@@ -71,10 +72,7 @@ SYNTHETIC_KINDS: tuple[str, ...] = (
     "roundabout",
 )
 
-DT = 0.1  #: time step size of every synthetic scenario [s]
 LANE_WIDTH = 3.5  #: [m]
-EGO_LENGTH = 4.5  #: ego footprint used for placement and checks [m]
-EGO_WIDTH = 1.8
 SOURCE = "stylevla synthetic"
 AUTHOR = "stylevla.scenarios.synth"
 AFFILIATION = "StyleVLA project (procedurally generated)"
@@ -1178,7 +1176,7 @@ class _Sim:
         self.path[i], self.s[i], self.gptr[i] = target, s_t, 0
         self.lc_tau[i], self.lc_dur[i] = 0.0, float(self.rng.uniform(3.0, 4.0))
         self.lc_d0[i] = d_t - self.dbase[i]
-        self.cool[i] = self.t + int(self.lc_dur[i] / DT) + 30
+        self.cool[i] = self.t + int(self.lc_dur[i] / STEP_DT) + 30
         self.n_lane_changes += 1
         return True
 
@@ -1228,11 +1226,11 @@ class _Sim:
     def _integrate(self, act: np.ndarray, acc: np.ndarray) -> None:
         """One ballistic step (no reversing); agents that reach the end of their path leave."""
         v = self.v[act]
-        v_new = v + acc * DT
+        v_new = v + acc * STEP_DT
         stops = v_new < 0.0
-        travel = np.where(stops, v**2 / (2 * np.maximum(-acc, 1e-6)), 0.5 * (v + v_new) * DT)
-        self.s[act] += np.minimum(travel, v * DT + 0.5 * np.abs(acc) * DT**2)
-        self.lc_tau[act] = np.minimum(1.0, self.lc_tau[act] + DT * self._lc_rate(act))
+        travel = np.where(stops, v**2 / (2 * np.maximum(-acc, 1e-6)), 0.5 * (v + v_new) * STEP_DT)
+        self.s[act] += np.minimum(travel, v * STEP_DT + 0.5 * np.abs(acc) * STEP_DT**2)
+        self.lc_tau[act] = np.minimum(1.0, self.lc_tau[act] + STEP_DT * self._lc_rate(act))
         self.v[act] = np.maximum(v_new, 0.0)
         for i in act:
             if self.s[i] + 0.5 * self.L[i] >= self.w.paths[self.path[i]].length - 0.5:
@@ -1526,8 +1524,8 @@ def _walk(
         target = speed
         if t < release:
             target = min(speed, np.sqrt(2.0 * 0.8 * max(hold - s - 0.02, 0.0)))
-        v = max(0.0, v + float(np.clip((target - v) / 0.3, -1.5, 1.0)) * DT)
-        s = min(s + v * DT, hold) if t < release else s + v * DT
+        v = max(0.0, v + float(np.clip((target - v) / 0.3, -1.5, 1.0)) * STEP_DT)
+        s = min(s + v * STEP_DT, hold) if t < release else s + v * STEP_DT
         if s >= total:
             break
         s_list.append(s)
@@ -1570,13 +1568,13 @@ def _crossing_ped(rng: np.random.Generator, sim: _Sim, cr: _Crossing) -> _Track:
             a,
             b,
             side_b,
-            side_b + sign * cr.along * (1.5 * sim.steps * DT + 10.0),
+            side_b + sign * cr.along * (1.5 * sim.steps * STEP_DT + 10.0),
         ]
     )
     speed = float(rng.uniform(1.1, 1.5))
     hold = float(_cumlen(points)[2])
-    arrive = int(np.ceil(hold / speed / DT))
-    duration = int(np.ceil((np.linalg.norm(b - a) / speed + 1.5) / DT))
+    arrive = int(np.ceil(hold / speed / STEP_DT))
+    duration = int(np.ceil((np.linalg.norm(b - a) / speed + 1.5) / STEP_DT))
     occ = _occupied(sim, a, b)
     release = sim.steps + 1
     for t in range(arrive, sim.steps - duration):
@@ -1595,8 +1593,8 @@ def _sidewalk_ped(rng: np.random.Generator, sim: _Sim, curb: _Curb) -> _Track:
         points = points[::-1].copy()
     total = float(_cumlen(points)[-1])
     speed = float(rng.uniform(1.1, 1.5))
-    start = float(rng.uniform(0.0, max(0.0, total - speed * sim.steps * DT - 1.0)))
-    s = start + speed * DT * np.arange(sim.steps + 1)
+    start = float(rng.uniform(0.0, max(0.0, total - speed * sim.steps * STEP_DT - 1.0)))
+    s = start + speed * STEP_DT * np.arange(sim.steps + 1)
     s = s[s < total]
     xy, th = _along(points, _cumlen(points), s)
     return _Track(
@@ -1648,8 +1646,8 @@ def _vehicle_tracks(sim: _Sim) -> list[_Track]:
 
 def _dynamic_obstacle(oid: int, tr: _Track) -> DynamicObstacle:
     th = np.unwrap(tr.th)
-    acc = np.gradient(tr.v, DT) if len(tr.v) > 1 else np.zeros(1)
-    yaw = np.gradient(th, DT) if len(th) > 1 else np.zeros(1)
+    acc = np.gradient(tr.v, STEP_DT) if len(tr.v) > 1 else np.zeros(1)
+    yaw = np.gradient(th, STEP_DT) if len(th) > 1 else np.zeros(1)
     ori = wrap_angle(th)
     shape = Rectangle(float(tr.length), float(tr.width))
     init = InitialState(
@@ -1750,7 +1748,7 @@ def _assemble(
         prediction_id=1,
     )
     tags = _scenario_tags(world, ego, sim)
-    scenario = Scenario(DT, sid, AUTHOR, tags, AFFILIATION, SOURCE, Location())
+    scenario = Scenario(STEP_DT, sid, AUTHOR, tags, AFFILIATION, SOURCE, Location())
     network = LaneletNetwork.create_from_lanelet_list(_lanelets(road.lanes), cleanup_ids=False)
     for inter in road.intersections:
         network.add_intersection(inter)
@@ -1784,7 +1782,7 @@ def _generate(index: int, seed: int) -> tuple[_World, _Ego, _Sim, list, list[_Tr
     world = _make_world(_BUILDERS[kind](rng, duration))
     ego = _choose_ego(rng, world, lanelet_goal=index % 3 == 0)
     parked = _place_parked(rng, world, ego)
-    sim = _Sim(world, int(round(duration / DT)), rng, parked)
+    sim = _Sim(world, int(round(duration / STEP_DT)), rng, parked)
     _add_ghost(sim, ego, world.road.speed_limit)
     _add_leader(sim, rng, ego)
     _add_traffic(sim, rng)

@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from stylevla.kinematics import KINEMATIC_DT, consistency_errors
+from stylevla.kinematics import FUTURE_DT, consistency_errors
 
 IGNORE_INDEX = -100
 
@@ -63,7 +63,7 @@ class LossConfig:
     use_pikc: bool = True
     reg_weights: tuple[float, ...] = TABLE_V_REG_WEIGHTS
     pikc_weight: float = TABLE_V_PIKC_WEIGHT
-    dt: float = KINEMATIC_DT
+    dt: float = FUTURE_DT
     uncertainty: bool = True
     init_log_var_ce: float = 0.0
     init_log_var_reg: float = 0.0
@@ -194,7 +194,7 @@ def reg_loss(
 def pikc_loss(
     states_phys: Tensor,
     current: Tensor | None = None,
-    dt: float = KINEMATIC_DT,
+    dt: float = FUTURE_DT,
     *,
     sample_mask: Tensor | None = None,
     num_samples: int | Tensor | None = None,

@@ -44,7 +44,7 @@ from stylevla.export.prompt_parse import parse_prompt
 from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
 from stylevla.export.splits import SPLITS
 from stylevla.kinematics import (
-    KINEMATIC_DT,
+    FUTURE_DT,
     constant_acceleration,
     constant_velocity,
     ctra,
@@ -63,9 +63,9 @@ def _current(history: np.ndarray) -> np.ndarray:
 
 
 def _n_states(horizon: float) -> int:
-    n = round(horizon / KINEMATIC_DT)
-    if n < 1 or abs(n * KINEMATIC_DT - horizon) > 1e-6:
-        raise ValueError(f"horizon must be a positive multiple of {KINEMATIC_DT} s, got {horizon}")
+    n = round(horizon / FUTURE_DT)
+    if n < 1 or abs(n * FUTURE_DT - horizon) > 1e-6:
+        raise ValueError(f"horizon must be a positive multiple of {FUTURE_DT} s, got {horizon}")
     return n
 
 
