@@ -272,7 +272,7 @@ def test_adversarial_text_is_cheap():
         t0 = time.perf_counter()
         r = parse_answer(text, 3.0)
         assert time.perf_counter() - t0 < 2.0
-        assert r.failure in FAILURES or r.ok
+        assert r.failure in FAILURES or r.ok  # never PARSER_ERROR
 
 
 # --- fuzzing: no input raises, and the result is always coherent ------------------------------
@@ -286,7 +286,7 @@ def _coherent(r: ParseResult, horizon_s: float | None) -> None:
         assert np.all(np.isfinite(r.states))
         if horizon_s is not None:
             assert len(r.states) == round(horizon_s / 0.5)
-    else:
+    else:  # a parser bug (PARSER_ERROR) is not in FAILURES: the fuzz tests fail on it
         assert r.states is None and r.failure in FAILURES and isinstance(r.detail, str)
 
 

@@ -148,6 +148,7 @@ def _episodes(manifest: dict[str, Any]) -> dict[str, Any] | None:
         "scenarios": dict(sorted(status.items())),
         "n_episodes": len(episodes),
         "steps": int(sum(int(e.get("steps") or 0) for e in episodes)),
+        "without_road_boundary": sum(1 for e in episodes if e.get("road_boundary_error")),
         "by_end_reason": dict(
             Counter(str(e.get("end_reason", "?")) for e in episodes).most_common()
         ),
@@ -322,6 +323,7 @@ def format_stats(stats: dict[str, Any]) -> list[Table | Text]:
             e.add_row(f"episodes {k}", str(v))
         for k, v in ep["by_end_reason"].items():
             e.add_row(f"end: {k}", str(v))
+        e.add_row("without the off-road check (no road boundary)", str(ep["without_road_boundary"]))
         out.append(e)
     out.append(Text(f"Failures (failures.jsonl): {stats['n_failures']}"))
     return out

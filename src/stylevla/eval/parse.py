@@ -22,8 +22,11 @@ from typing import Any
 
 import numpy as np
 
-#: Failure classes, roughly in the order parsing gets stuck.
+#: Failure classes of a model's answer, roughly in the order parsing gets stuck.
 FAILURES: tuple[str, ...] = ("empty", "no_json", "wrong_schema", "wrong_length", "non_finite")
+#: The label of a bug of this parser (it raised): never the model's fault, so it is not one of
+#: ``FAILURES``, is reported on its own, and the tests fail on it.
+PARSER_ERROR = "parser_error"
 
 #: Keys that may hold the list of states.
 CONTAINER_KEYS: tuple[str, ...] = ("states", "trajectory", "waypoints", "points", "future")
@@ -494,8 +497,8 @@ def parse_answer(text: str, horizon_s: float | None = None, dt: float = 0.5) -> 
         raise ValueError(f"horizon_s must be a positive multiple of dt, got {horizon_s}")
     try:
         return _parse(text, horizon_s, dt)
-    except Exception as exc:  # a bug must not stop an evaluation run: classify and report it
-        return _failure("wrong_schema", f"parser error: {type(exc).__name__}: {exc}"[:200])
+    except Exception as exc:  # a bug must not stop an evaluation run, nor pass as the model's
+        return _failure(PARSER_ERROR, f"parser error: {type(exc).__name__}: {exc}"[:200])
 
 
 def _parse(text: Any, horizon_s: float | None, dt: float) -> ParseResult:

@@ -4,7 +4,9 @@ Design: one ``CollisionWorld`` per episode holds a pycrcc collision checker with
 occupancy over the whole episode (time-variant oriented boxes on the 0.1 s grid, exact polygons for
 static polygon obstacles) and, separately, the road boundary. A candidate is turned into a
 time-variant box sequence only when a style asks for it; the caller checks candidates in cost order
-and stops at the first free one, since building one candidate costs ~0.1 ms.
+and stops at the first free one, since building one candidate costs ~0.1 ms. A map whose road
+boundary cannot be built is planned without the off-road check, never silently: the reason is
+logged, kept as ``boundary_error`` and recorded with every episode of it (``EpisodeSummary``).
 """
 
 from __future__ import annotations
@@ -38,8 +40,17 @@ class CollisionWorld:
         for k in range(len(obstacles.ids)):
             self.obstacles.add_collision_object(self._obstacle_object(obstacles, k))
         self.boundary = None
+        #: Why the road boundary could not be built (the off-road check is then off for the
+        #: episode: recorded per episode in the manifest and counted by ``stylevla stats``).
+        self.boundary_error: str | None = None
         if road_boundary:
-            self.boundary = self._road_boundary(scenario)
+            self.boundary, self.boundary_error = self._road_boundary(scenario)
+            if self.boundary_error is not None:
+                logging.getLogger(__name__).warning(
+                    "%s: no road boundary (%s); the off-road check is off for this episode",
+                    scenario.scenario_id,
+                    self.boundary_error,
+                )
 
     def _obstacle_object(self, table: ObstacleTable, k: int):
         pycrcc = self._pycrcc
@@ -66,6 +77,8 @@ class CollisionWorld:
 
     @staticmethod
     def _road_boundary(scenario: Scenario):
+        """``(boundary, None)``, or ``(None, reason)`` for a map the drivability checker cannot
+        bound (degenerate lanelets): no off-road check rather than no episode."""
         from commonroad_dc.boundary.boundary import create_road_boundary_obstacle
 
         logging.getLogger("commonroad_dc").setLevel(logging.ERROR)
@@ -73,9 +86,9 @@ class CollisionWorld:
             warnings.simplefilter("ignore")
             try:
                 _, sg = create_road_boundary_obstacle(scenario, method="obb_rectangles")
-            except Exception:  # degenerate maps: no boundary check rather than no episode
-                return None
-        return sg
+            except Exception as exc:
+                return None, f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+        return sg, None
 
     def ego_object(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray, start_step: int):
         """Time-variant box sequence of an ego trajectory (vehicle centres) from ``start_step``."""

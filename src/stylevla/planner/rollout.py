@@ -31,6 +31,8 @@ class EpisodeSummary:
     style: str
     steps: int
     end_reason: str
+    #: Why the off-road check was off for the episode (no road boundary), else None.
+    road_boundary_error: str | None = None
 
 
 @dataclass(frozen=True)
@@ -111,8 +113,11 @@ def rollout_episode(
     for s in styles:
         if tracks[s].active:
             _finish(tracks[s], "max_steps")
+    boundary_error = planner.world.boundary_error
     return [
-        EpisodeSummary(episode.planning_problem_id, s, tracks[s].steps, tracks[s].end_reason)
+        EpisodeSummary(
+            episode.planning_problem_id, s, tracks[s].steps, tracks[s].end_reason, boundary_error
+        )
         for s in styles
     ]
 
