@@ -56,7 +56,8 @@ def test_a_worker_over_the_memory_cap_is_killed_with_the_reason():
 def test_a_dying_worker_or_a_raising_task_is_reported_and_replaced():
     out = _results([("die", 3), ("raise", 0), ("ok", 1), ("ok", 2)], workers=1)
     assert out[0] == TaskFailed("worker died (exit code 3)")
-    assert out[1] == TaskFailed("unexpected ValueError: bad item")
+    assert out[1].reason == "unexpected ValueError: bad item"
+    assert "Traceback" in out[1].traceback and "_task" in out[1].traceback  # kept for the log
     assert out[2].startswith("ok 1") and out[3].startswith("ok 2")
 
 

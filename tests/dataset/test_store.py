@@ -166,3 +166,12 @@ def test_failures_are_deduplicated(tmp_path):
     lines = store.failures_path.read_text().splitlines()
     assert len(lines) == 3
     assert store.load_failures()[0] == {"file": "a.xml", "reason": "parse error"}
+
+
+def test_an_unexpected_error_keeps_its_traceback_beside_the_reason(tmp_path):
+    store = DatasetStore(tmp_path)
+    trace = 'Traceback (most recent call last):\n  File "x.py", line 1\nIndexError: boom\n'
+    assert store.record_failure("c.xml", "unexpected IndexError: boom", trace)
+    assert not store.record_failure("c.xml", "unexpected IndexError: boom", trace + "again")
+    (entry,) = store.load_failures()
+    assert entry["reason"] == "unexpected IndexError: boom" and entry["traceback"] == trace

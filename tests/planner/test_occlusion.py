@@ -17,7 +17,6 @@ from stylevla.planner.occlusion import (
     OcclusionModel,
     Phantom,
     SensorConfig,
-    _benchmark,
 )
 
 DT = 0.1
@@ -333,16 +332,3 @@ def test_commonroad_scenario_end_to_end():
     c = m.visibility_seeking(xy[:, -1])
     assert np.isfinite(r).all() and np.isfinite(c).all()
     assert ((c >= 0.0) & (c <= 1.0)).all()
-
-
-def test_timing_400_candidates_31_steps_10_obstacles():
-    """Reports the cost of one planning step; the bound only guards against gross regressions."""
-    res = _benchmark(n_cand=400, n_steps=31, n_obs=10, reps=20)
-    print(
-        f"\nocclusion timing (median of 20): from_scene {res['from_scene_ms']:.2f} ms, "
-        f"phantom_risk {res['phantom_risk_ms']:.2f} ms, visibility_seeking "
-        f"{res['visibility_seeking_ms']:.2f} ms, total {res['total_ms']:.2f} ms "
-        f"({res['n_phantoms']} phantoms, {res['n_samples']} samples)"
-    )
-    assert res["n_phantoms"] > 0
-    assert res["total_ms"] < 60.0

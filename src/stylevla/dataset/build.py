@@ -25,6 +25,7 @@ import os
 import signal
 import threading
 import time
+import traceback
 import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator
@@ -33,7 +34,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from stylevla.dataset.pool import NO_LIMITS, Limits, TaskFailed, run_supervised
+from stylevla.dataset.pool import (
+    NO_LIMITS,
+    TRACEBACK_CHARS,
+    Limits,
+    TaskFailed,
+    run_supervised,
+)
+from stylevla.extras import require
 from stylevla.styles import STYLES
 
 SYNTHETIC_PREFIX = "synthetic:"
@@ -111,6 +119,8 @@ class ScenarioOutcome:
     episodes: list[dict[str, Any]] = field(default_factory=list)
     problem_failures: list[tuple[int, str]] = field(default_factory=list)
     reason: str = ""
+    #: Traceback of an unexpected error (``failures.jsonl`` keeps it beside the one-line reason).
+    traceback: str = ""
     seconds: float = 0.0
     scenario_id: str = ""
     sha256: str = ""
@@ -355,6 +365,7 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
         outcome.reason = (
             f"unexpected {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
         )
+        outcome.traceback = traceback.format_exc()[-TRACEBACK_CHARS:]
     finally:
         if gc_was_enabled:
             gc.enable()
@@ -416,9 +427,14 @@ def _stop_on_signals(stop: _Stop) -> Iterator[None]:
 
 
 # ------------------------------------------------------------------ executors
-def _failed(task: ScenarioTask, reason: str) -> ScenarioOutcome:
+def _failed(task: ScenarioTask, reason: str, trace: str = "") -> ScenarioOutcome:
     return ScenarioOutcome(
-        key=task.key, file=task.file, status="failed", reason=reason, sha256=task.sha256
+        key=task.key,
+        file=task.file,
+        status="failed",
+        reason=reason,
+        sha256=task.sha256,
+        traceback=trace,
     )
 
 
@@ -456,7 +472,10 @@ def _run_local(
         on_kill=lambda i, _reason: store.discard_pending(tasks[i].key),
         initializer=warm_up,
     ):
-        yield _failed(tasks[index], result.reason) if isinstance(result, TaskFailed) else result
+        if isinstance(result, TaskFailed):
+            yield _failed(tasks[index], result.reason, result.traceback)
+        else:
+            yield result
 
 
 def _run_ray(
@@ -470,7 +489,7 @@ def _run_ray(
 ) -> Iterator[ScenarioOutcome]:
     """Ray tasks, at most ``workers`` at a time, with the wall-clock limit counted from
     submission (a task past it is cancelled); memory is left to Ray's own memory monitor."""
-    import ray
+    ray = require("ray")  # the [ray] extra
 
     started_here = not ray.is_initialized()
     if started_here:
@@ -690,7 +709,7 @@ def _record(
         summary.instances += outcome.n_instances
         summary.instances_per_style.update(outcome.instances_per_style)
     else:
-        store.record_failure(outcome.file, outcome.reason)
+        store.record_failure(outcome.file, outcome.reason, outcome.traceback)
         summary.failed.append((outcome.file, outcome.reason))
     store.update_manifest(
         scenario=(

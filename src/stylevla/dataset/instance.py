@@ -22,6 +22,8 @@ HISTORY_STEPS = 6  # t = -0.5 ... 0.0 at STEP_DT
 MAX_AGENTS = 10
 AGENT_RADIUS = 30.0
 STATE_COLUMNS = ("t", "x", "y", "v", "a", "heading")
+#: Numbers of one state, ``[x, y, v, a, heading]`` (paper eq. 1): the columns after t.
+STATE_DIM = len(STATE_COLUMNS) - 1
 FEATURE_NAMES = ("v_mean", "v_std", "a_rms", "a_abs_max", "j_rms", "j_std")
 CONFORMANCE_THRESHOLD = 80.0
 

@@ -25,6 +25,7 @@ import os
 import signal
 import sys
 import time
+import traceback
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
@@ -51,6 +52,12 @@ class TaskFailed:
     """A task that produced no result: killed over a limit, its worker died, or ``fn`` raised."""
 
     reason: str
+    #: The worker's traceback when ``fn`` raised (the reason keeps only its first line).
+    traceback: str = ""
+
+
+#: How much of a traceback is kept (its end: the frames nearest the error).
+TRACEBACK_CHARS = 4000
 
 
 def rss_bytes(pid: int) -> int | None:
@@ -112,7 +119,10 @@ def _worker_main(
             result = fn(item)
         except BaseException as exc:  # report, never take the worker down silently
             first = str(exc).splitlines()[0] if str(exc) else ""
-            result = TaskFailed(f"unexpected {type(exc).__name__}: {first}")
+            result = TaskFailed(
+                f"unexpected {type(exc).__name__}: {first}",
+                traceback.format_exc()[-TRACEBACK_CHARS:],
+            )
         try:
             conn.send((index, result))
         except (BrokenPipeError, OSError):

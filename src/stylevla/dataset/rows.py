@@ -25,7 +25,7 @@ from stylevla.dataset.instance import (
     MAX_AGENTS,
     make_instance_id,
 )
-from stylevla.kinematics import wrap_angle
+from stylevla.kinematics import constant_velocity_positions, wrap_angle
 from stylevla.planner.frenet import FrenetStylePlanner, PlannerConfig
 from stylevla.planner.rollout import EpisodeSummary, PlanningStep, rollout_episode
 from stylevla.scenarios.load import STEP_DT, EgoState, Episode
@@ -83,16 +83,18 @@ def history_rows(executed: list[EgoState], state: EgoState) -> list[list[float]]
     past = [*executed[-HISTORY_STEPS:], state][-HISTORY_STEPS:]
     first = past[0]
     # k steps before the first known state, oldest first (k = n_pad ... 1)
+    back = np.arange(HISTORY_STEPS - len(past), 0, -1)  # k steps before, oldest first
+    px, py = constant_velocity_positions(first.x, first.y, first.v, first.heading, -back * STEP_DT)
     padding = [
         EgoState(
-            time_step=first.time_step - k,
-            x=first.x - first.v * k * STEP_DT * math.cos(first.heading),
-            y=first.y - first.v * k * STEP_DT * math.sin(first.heading),
+            time_step=first.time_step - int(k),
+            x=float(x),
+            y=float(y),
             heading=first.heading,
             v=first.v,
             a=0.0,
         )
-        for k in range(HISTORY_STEPS - len(past), 0, -1)
+        for k, x, y in zip(back, px, py, strict=True)
     ]
     past = [*padding, *past]
     rows = []

@@ -386,16 +386,21 @@ class DatasetStore:
                     out.append(json.loads(line))
         return out
 
-    def record_failure(self, file: str, reason: str) -> bool:
-        """Append ``{file, reason}`` to ``failures.jsonl`` unless the same line is there already.
-
-        Returns whether a line was appended (a rerun that fails the same way appends nothing).
-        """
-        line = json.dumps({"file": str(file), "reason": str(reason)}, ensure_ascii=False)
+    def record_failure(self, file: str, reason: str, traceback: str = "") -> bool:
+        """Append ``{file, reason[, traceback]}`` to ``failures.jsonl`` unless the same file and
+        reason are there already (an unexpected error keeps its traceback beside the one-line
+        reason). Returns whether a line was appended (a rerun that fails the same way appends
+        nothing)."""
+        entry = {"file": str(file), "reason": str(reason)}
+        if traceback:
+            entry["traceback"] = str(traceback)
+        line = json.dumps(entry, ensure_ascii=False)
         with _locked(self._lock_path):
             if self.failures_path.exists():
-                existing = self.failures_path.read_text(encoding="utf-8").splitlines()
-                if line in existing:
+                if any(
+                    e.get("file") == entry["file"] and e.get("reason") == entry["reason"]
+                    for e in self.load_failures()
+                ):
                     return False
                 needs_newline = self.failures_path.stat().st_size > 0 and not (
                     self.failures_path.read_bytes().endswith(b"\n")

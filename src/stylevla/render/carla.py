@@ -45,6 +45,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from stylevla.extras import require
 from stylevla.scenarios.load import STEP_DT, Episode, file_sha256
 
 log = logging.getLogger(__name__)
@@ -122,6 +123,7 @@ def convert_to_opendrive(scenario_file: Path, out_path: Path) -> Path:
     marker = _MARKER.format(sha=file_sha256(scenario_file), version=_converter_version())
     if out_path.is_file() and _marker_of(out_path) == marker:
         return out_path
+    require("crdesigner")  # the [carla] extra: a clear line, not a failed conversion
     with _CONVERT_LOCK, tempfile.TemporaryDirectory() as tmp:
         tmp_out = Path(tmp) / "map.xodr"
         noise = io.StringIO()  # the converter prints progress and sumo warnings to stdout
@@ -363,7 +365,7 @@ class CarlaReplayer:
         self.host, self.port, self.timeout_s = host, int(port), float(timeout_s)
         deadline = time.monotonic() + self.timeout_s
         self._probe()
-        import carla
+        carla = require("carla")  # the [carla] extra
 
         self._carla = carla
         try:

@@ -36,6 +36,7 @@ import numpy as np
 import shapely
 from commonroad.scenario.lanelet import LaneletNetwork
 
+from stylevla.extras import require
 from stylevla.render.markings import BROAD, LINE, STOP, Stroke, map_strokes
 from stylevla.render.scene import RenderScene
 from stylevla.scenarios.load import EgoState
@@ -714,7 +715,7 @@ def _context():
     """The process's headless GL context (re-created after a fork: GL contexts do not survive it)."""
     global _CTX, _CTX_PID
     if _CTX is None or os.getpid() != _CTX_PID:
-        import moderngl
+        moderngl = require("moderngl")  # the [fpv] extra
 
         try:
             _CTX = moderngl.create_context(standalone=True, backend="egl")
@@ -790,7 +791,7 @@ class FpvRenderer:
     def __init__(
         self, lanelet_network: LaneletNetwork, seed: int, camera: CameraConfig = DEFAULT_CAMERA
     ):
-        import moderngl
+        moderngl = require("moderngl")  # the [fpv] extra
 
         self.camera = camera
         self.seed = int(seed)

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from stylevla.dataset.instance import STATE_DIM
 from stylevla.export.answer import parse_answer_strict
 from stylevla.export.llava import llava_path, read_llava_split
 from stylevla.export.prompt_parse import split_human_turn
@@ -43,8 +44,6 @@ IGNORE_INDEX = -100
 NORMALIZER_NAME = "normalizer.json"
 #: Batch keys the collator adds beyond the processor's model inputs and ``labels``.
 EXTRA_KEYS: tuple[str, ...] = ("response_mask", "targets", "current")
-#: Number of state components per step: ``[x, y, v, a, heading]``.
-STATE_DIM = 5
 #: Tokens that are never trained on even if they appeared inside a response.
 _VISION_TOKENS: tuple[str, ...] = (
     "<|image_pad|>",

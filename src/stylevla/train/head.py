@@ -14,8 +14,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-#: Components of a predicted state, in order (the answer's ``[x, y, v, a, heading]``).
-STATE_DIM = 5
+from stylevla.dataset.instance import STATE_DIM
 
 
 def response_mask_from_labels(labels: Tensor, ignore_index: int = -100) -> Tensor:
