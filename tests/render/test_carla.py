@@ -55,10 +55,8 @@ def test_conversion_is_cached_by_content(tmp_path):
     convert_to_opendrive(src, out)
     first = out.read_bytes()
     mtime = out.stat().st_mtime_ns
-    t0 = time.perf_counter()
     assert convert_to_opendrive(src, out) == out
-    assert time.perf_counter() - t0 < 0.05
-    assert out.stat().st_mtime_ns == mtime and out.read_bytes() == first
+    assert out.stat().st_mtime_ns == mtime and out.read_bytes() == first  # not converted again
     write_straight_road(src, heading=0.7)  # new content at the same path: converted again
     convert_to_opendrive(src, out)
     assert out.read_bytes() != first

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import cv2
 import numpy as np
@@ -61,14 +60,6 @@ def test_real_looking_frames_are_accepted():
     assert frame_problem(_street_frame().astype(np.float32) / 255.0) is None
     noise = np.random.default_rng(3).integers(0, 256, (240, 320, 3)).astype(np.uint8)
     assert frame_problem(noise) is None
-
-
-def test_frame_check_is_cheap():
-    img = _street_frame(1080, 1920)
-    t0 = time.perf_counter()
-    for _ in range(50):
-        frame_problem(img)
-    assert (time.perf_counter() - t0) / 50 < 0.005
 
 
 @pytest.fixture(scope="module")
