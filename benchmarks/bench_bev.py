@@ -25,7 +25,7 @@ from stylevla.dataset.build import bundled_scenarios
 from stylevla.render.bev import BevRenderer, render_bev_mprenderer
 from stylevla.render.png import encode_png
 from stylevla.render.scene import RenderScene, scene_from_state
-from stylevla.scenarios.load import PLANNER_DT, EgoState, Episode, load_episodes
+from stylevla.scenarios.load import STEP_DT, EgoState, Episode, load_episodes
 
 
 def _along(path: np.ndarray, s: float) -> tuple[float, float, float]:
@@ -49,7 +49,7 @@ def replay_scenes(episode: Episode, n: int, every_steps: int = 10) -> list[Rende
         step = episode.initial.time_step + j * every_steps
         if step > episode.last_step:
             break
-        t = (step - episode.initial.time_step) * PLANNER_DT
+        t = (step - episode.initial.time_step) * STEP_DT
         x, y, th = _along(ref, s0 + v * t)
         past = np.array([_along(ref, s0 + v * (t - 0.1 * k))[:2] for k in range(5, -1, -1)])
         out.append(scene_from_state(episode, EgoState(step, x, y, th, v), past))

@@ -141,11 +141,11 @@ def emit(result: dict[str, Any]) -> None:
 def bench_row() -> dict[str, Any]:
     """A realistic BEV planning instance with the longest prompt: 6 history states, the
     maximum number of traffic agents, a goal with time and speed windows, a curved 3 s future."""
-    from stylevla.dataset.instance import FUTURE_DT, HISTORY_DT, HISTORY_STEPS
+    from stylevla.dataset.instance import FUTURE_DT, HISTORY_STEPS, STEP_DT
     from stylevla.export.prompts import MAX_AGENTS
 
     v, a, yaw_rate = 11.37, -0.42, 0.061
-    th = (np.arange(HISTORY_STEPS) - (HISTORY_STEPS - 1)) * HISTORY_DT
+    th = (np.arange(HISTORY_STEPS) - (HISTORY_STEPS - 1)) * STEP_DT
     history = [[t, v * t, 0.013 * t, v - a * t, a, yaw_rate * t] for t in th]
     future = []
     for k in range(1, round(HORIZON / FUTURE_DT) + 1):

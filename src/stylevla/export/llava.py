@@ -27,7 +27,6 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -37,7 +36,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stylevla.dataset.instance import FUTURE_DT
-from stylevla.dataset.store import DatasetStore, atomic_write_json
+from stylevla.dataset.store import DatasetStore, atomic_path, atomic_write_json
 from stylevla.export.answer import format_answer, truncate_future
 from stylevla.export.prompts import (
     DEFAULT_TEMPLATE,
@@ -281,20 +280,12 @@ def _place_image(src: Path, dst: Path) -> None:
                 return
             if dst.stat().st_size == src.stat().st_size and dst.read_bytes() == src.read_bytes():
                 return
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")
-    os.close(fd)
-    os.unlink(tmp)
-    try:
+    with atomic_path(dst, fsync=False) as tmp:  # the render's bytes: the renderer wrote them
+        tmp.unlink()  # a hard link needs a free name
         try:
             os.link(src, tmp)
         except OSError:
             shutil.copyfile(src, tmp)
-        os.replace(tmp, dst)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def _write_images(
@@ -351,36 +342,25 @@ def _write_hf_split(path: Path, out_dir: Path, samples: Sequence[Mapping[str, An
 
     features = _hf_features()
     schema = features.arrow_schema
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        with pq.ParquetWriter(tmp, schema) as writer:
-            for chunk in _chunks(samples, HF_CHUNK_ROWS):
-                data = {
-                    "id": [s["id"] for s in chunk],
-                    "image": [
-                        {"bytes": (out_dir / s["image"]).read_bytes(), "path": f"{s['id']}.png"}
-                        for s in chunk
-                    ],
-                    "prompt": [s["prompt"] for s in chunk],
-                    "answer": [s["answer"] for s in chunk],
-                    "style": [s["style"] for s in chunk],
-                    "scenario_id": [s["scenario_id"] for s in chunk],
-                    "command": [s["command"] for s in chunk],
-                    "messages": [_messages(s) for s in chunk],
-                }
-                table = Dataset.from_dict(data, features=features).data.table
-                writer.write_table(table.cast(schema), row_group_size=HF_CHUNK_ROWS)
-            if not samples:
-                writer.write_table(schema.empty_table())
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp, pq.ParquetWriter(tmp, schema) as writer:
+        for chunk in _chunks(samples, HF_CHUNK_ROWS):
+            data = {
+                "id": [s["id"] for s in chunk],
+                "image": [
+                    {"bytes": (out_dir / s["image"]).read_bytes(), "path": f"{s['id']}.png"}
+                    for s in chunk
+                ],
+                "prompt": [s["prompt"] for s in chunk],
+                "answer": [s["answer"] for s in chunk],
+                "style": [s["style"] for s in chunk],
+                "scenario_id": [s["scenario_id"] for s in chunk],
+                "command": [s["command"] for s in chunk],
+                "messages": [_messages(s) for s in chunk],
+            }
+            table = Dataset.from_dict(data, features=features).data.table
+            writer.write_table(table.cast(schema), row_group_size=HF_CHUNK_ROWS)
+        if not samples:
+            writer.write_table(schema.empty_table())
 
 
 def _write_llamafactory(
