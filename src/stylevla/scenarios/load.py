@@ -15,6 +15,7 @@ import logging
 import math
 import re
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,8 +43,15 @@ REF_SPACING = 1.0
 REF_MAX_TURN = 0.5
 #: Path length on either side of such a kink that is replaced by a smooth curve [m].
 REF_KINK_WINDOW_M = 15.0
+#: Largest distance between the route (extended past its end) and the goal region [m]: the route
+#: planner returns a "survival" route when it cannot reach the goal, which must not count.
+GOAL_ROUTE_TOL_M = 2.0
 
 
+#: Largest negative initial speed read as a standing vehicle [m/s]: recorded data sets give
+#: standing vehicles small negative speeds (SinD: -0.05 m/s), which frenetix refuses ("curvilinear
+#: velocity is negative"); below it the ego reverses, which the planner cannot do.
+MAX_REVERSE_NOISE = 0.5
 #: Largest absolute coordinate accepted [m]: UTM northings stay below 1e7 m.
 MAX_COORDINATE_M = 1e7
 #: Largest extent (bounding-box diagonal) of a lanelet network accepted [m]. The largest map of
@@ -102,10 +110,24 @@ class ObstacleTable:
             return np.zeros(0, dtype=int)
         return np.flatnonzero(np.isfinite(self.x[:, step]))
 
-    def footprints(self, step: int) -> list[shapely.Polygon]:
-        """Outlines of the obstacles present at ``step`` (rectangles; exact for static polygons)."""
+    def footprints(
+        self, step: int, near: tuple[float, float, float] | None = None
+    ) -> tuple[np.ndarray, list[shapely.Polygon]]:
+        """Rows and outlines of the obstacles present at ``step`` (rectangles; exact for static
+        polygons), in row order. With ``near = (x, y, r)`` only those whose outline is closer
+        than ``r`` to (x, y); a rectangle whose centre is farther than ``r`` plus its half
+        diagonal is skipped before its outline is built (real files hold hundreds)."""
+        rows = self.present(step)
+        if near is not None and len(rows):
+            x, y, r = near
+            reach = r + 0.5 * np.hypot(self.length[rows], self.width[rows])
+            centre = np.hypot(self.x[rows, step] - x, self.y[rows, step] - y)
+            keep = centre < reach
+            if self.polygons:  # static polygons are not centred on their position: keep them
+                keep |= np.array([int(self.ids[k]) in self.polygons for k in rows], dtype=bool)
+            rows = rows[keep]
         out = []
-        for k in self.present(step):
+        for k in rows:
             oid = int(self.ids[k])
             if oid in self.polygons:
                 out.append(shapely.Polygon(self.polygons[oid]))
@@ -119,7 +141,11 @@ class ObstacleTable:
                         self.width[k],
                     )
                 )
-        return out
+        if near is not None:
+            ego = shapely.Point(near[0], near[1])
+            keep = [i for i, poly in enumerate(out) if poly.distance(ego) < near[2]]
+            return rows[keep], [out[i] for i in keep]
+        return rows, out
 
 
 @dataclass
@@ -278,6 +304,10 @@ def obstacle_table(scenario: Scenario, n_steps: int) -> ObstacleTable:
         if len(t) == 0:
             continue
         grid = _resample(t, r, n_steps)
+        if not np.isfinite(grid[:, 0]).any():
+            # present only between two grid steps (highD at 0.04 s: an obstacle of 0.08 s) or
+            # outside the episode: never there for the planner
+            continue
         lo, wi = _shape_dims(obs.obstacle_shape)
         ids.append(obs.obstacle_id)
         types.append(obs.obstacle_type.value)
@@ -353,8 +383,9 @@ def _shape_geometry(shape: Shape) -> shapely.Geometry:
     return shapely.Polygon(np.asarray(shape.shapely_object.exterior.coords))
 
 
-def goal_spec(scenario: Scenario, problem: PlanningProblem, reference_path: np.ndarray) -> GoalSpec:
-    """Goal of ``problem``: a region when it has a shape or goal lanelets, else the route's end."""
+def goal_spec(scenario: Scenario, problem: PlanningProblem) -> GoalSpec:
+    """Goal of ``problem``: a region when it has a shape or goal lanelets, else ``route_end``
+    (its centre, NaN here, is set on the route by the episode)."""
     dt = float(scenario.dt)
     regions, time_steps, velocity, lanelet_ids = [], None, None, []
     lanelets = problem.goal.lanelets_of_goal_position or {}
@@ -389,7 +420,7 @@ def goal_spec(scenario: Scenario, problem: PlanningProblem, reference_path: np.n
         c = region.centroid
         center = np.array([c.x, c.y])
     else:
-        center = np.asarray(reference_path[-1], dtype=float)
+        center = np.full(2, np.nan)
     return GoalSpec(kind, center, region, time_steps, velocity, tuple(lanelet_ids))
 
 
@@ -454,28 +485,170 @@ def extend_polyline(
     return np.vstack([before, points, extra])
 
 
-def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: float) -> np.ndarray:
-    """Route to the goal from commonroad-route-planner, resampled to 1 m, kinks smoothed,
-    extended straight past the goal by ``extension_m`` (the planner extends it behind)."""
+def _route_candidates(network, problem: PlanningProblem) -> list:
+    """Every reference path commonroad-route-planner finds for ``problem`` on ``network``."""
     from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
     from commonroad_route_planner.route_planner import RoutePlanner
 
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        routes = RoutePlanner(network, problem, logging_level=logging.CRITICAL).plan_routes()
+        planner = ReferencePathPlanner(network, problem, routes, logging_level=logging.CRITICAL)
+        return list(planner.plan_all_reference_paths()[0])
+
+
+def _runs_along(path: np.ndarray, xy: np.ndarray, heading: float) -> bool:
+    """Whether ``path`` runs in the direction ``heading`` at its point nearest to ``xy``."""
+    pts = resample_polyline(path, spacing=REF_SPACING)
+    i = int(np.argmin(np.hypot(*(pts - xy).T)))
+    a, b = pts[max(i - 1, 0)], pts[min(i + 1, len(pts) - 1)]
+    direction = math.atan2(b[1] - a[1], b[0] - a[0])
+    return abs((heading - direction + math.pi) % (2 * math.pi) - math.pi) <= 0.5 * math.pi
+
+
+def _choose_route(
+    candidates: list,
+    xy: np.ndarray,
+    heading: float,
+    passes_goal: Callable[[np.ndarray], bool] | None = None,
+):
+    """The route commonroad-route-planner's ``plan_shortest_reference_path(retrieve_shortest=True,
+    consider_least_lance_changes=True)`` picks — fewest lane changes, then the shortest that
+    passes within 1 m of the ego, else the shortest — among the candidates that run in the ego's
+    direction of travel and pass the goal (``passes_goal`` of the candidate's path). The library
+    checks the distance alone: where lanelets of several directions overlap the ego (in an
+    intersection) its pick can start backwards, "curvilinear velocity is negative" in frenetix.
+    Where the library's pick qualifies it is the pick here too. None when no candidate does."""
+    pool = [c for c in candidates if _runs_along(np.asarray(c.reference_path), xy, heading)]
+    if passes_goal is not None:
+        pool = [c for c in pool if passes_goal(np.asarray(c.reference_path))]
+    if len(pool) <= 1:
+        return pool[0] if pool else None
+    fewest = min(c.num_lane_change_actions for c in pool)
+    by_length = sorted(
+        (c for c in pool if c.num_lane_change_actions == fewest),
+        key=lambda c: c.length_reference_path,
+    )
+    for c in by_length:
+        if float(np.min(np.hypot(*(np.asarray(c.reference_path) - xy).T))) <= 1.0:
+            return c
+    return by_length[0]
+
+
+def _goal_lanelet_problem(network, problem: PlanningProblem, goal_region) -> PlanningProblem:
+    """``problem`` with every lanelet that overlaps ``goal_region`` as a goal lanelet (the route
+    planner takes the lanelet under the region's centre alone)."""
+    from commonroad.planning.goal import GoalRegion
+
+    ids = sorted(
+        ll.lanelet_id
+        for ll in network.lanelets
+        if ll.polygon.shapely_object.intersects(goal_region)
+    )
+    goal = GoalRegion(
+        problem.goal.state_list, {i: list(ids) for i in range(len(problem.goal.state_list))}
+    )
+    return PlanningProblem(problem.planning_problem_id, problem.initial_state, goal)
+
+
+def with_inferred_adjacency(network, tol_m: float = 0.1):
+    """A copy of ``network`` in which lanelets that share a bound but lack the adjacency entry
+    get it (same direction: one's left bound is the other's right; opposite: both left bounds,
+    one reversed), bounds compared as polylines (Hausdorff distance within ``tol_m``, ends
+    matching). Hand-made maps (``DEU_Muc-2_1_T-1``) omit it, and the route planner then finds
+    no lane change to a goal on the neighbouring lane."""
+    import copy
+
+    from commonroad.scenario.lanelet import LaneletNetwork
+
+    lanelets = [copy.copy(ll) for ll in network.lanelets]
+
+    def same(a: np.ndarray, b: np.ndarray) -> bool:
+        if np.hypot(*(a[0] - b[0])) > tol_m or np.hypot(*(a[-1] - b[-1])) > tol_m:
+            return False
+        return shapely.LineString(a).hausdorff_distance(shapely.LineString(b)) <= tol_m
+
+    for a in lanelets:
+        for b in lanelets:
+            if a is b:
+                continue
+            if a.adj_left is None:
+                if same(a.left_vertices, b.right_vertices):
+                    a.adj_left, a.adj_left_same_direction = b.lanelet_id, True
+                elif same(a.left_vertices, b.left_vertices[::-1]):
+                    a.adj_left, a.adj_left_same_direction = b.lanelet_id, False
+            if a.adj_right is None and same(a.right_vertices, b.left_vertices):
+                a.adj_right, a.adj_right_same_direction = b.lanelet_id, True
+    return LaneletNetwork.create_from_lanelet_list(lanelets, cleanup_ids=False)
+
+
+def _no_route_reason(exc: Exception) -> str:
+    # without the planner object's address, so that a rerun records the same reason
+    msg = re.sub(r" object at 0x[0-9a-fA-F]+", "", str(exc).splitlines()[0] if str(exc) else "")
+    return f"no route to the goal ({type(exc).__name__}: {msg})"
+
+
+def reference_path(
+    scenario: Scenario,
+    problem: PlanningProblem,
+    extension_m: float,
+    goal_region: shapely.Geometry | None = None,
+) -> np.ndarray:
+    """Route to the goal from commonroad-route-planner (``_choose_route``), resampled to 1 m,
+    kinks smoothed, extended straight past the goal by ``extension_m`` (the planner extends it
+    behind).
+
+    When no candidate runs in the ego's direction and passes ``goal_region``, the search is
+    repeated once on the map with adjacency inferred from shared bounds and with every lanelet
+    overlapping the goal region as a goal lanelet; files that plan at the first try are
+    untouched by it.
+    """
+    st = problem.initial_state
+    xy = np.asarray(_centre(st.position), dtype=float)
+    heading = float(_centre(st.orientation))
+    network = scenario.lanelet_network
+    if not network.find_lanelet_by_position([xy])[0]:
+        gap = min(
+            (ll.polygon.shapely_object.distance(shapely.Point(*xy)) for ll in network.lanelets),
+            default=math.inf,
+        )
+        raise ScenarioError(
+            f"no route to the goal (the initial position lies on no lanelet, {gap:.3g} m from "
+            "the nearest)"
+        )
+
+    def passes_goal(route: np.ndarray) -> bool:
+        # the route planner falls back to a "survival" route when it cannot reach the goal
+        path = _planner_path(route, extension_m)
+        return shapely.LineString(path).distance(goal_region) <= GOAL_ROUTE_TOL_M
+
+    check = None if goal_region is None else passes_goal
+    reason = None
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            routes = RoutePlanner(
-                scenario.lanelet_network, problem, logging_level=logging.CRITICAL
-            ).plan_routes()
-            ref = ReferencePathPlanner(
-                scenario.lanelet_network, problem, routes, logging_level=logging.CRITICAL
-            ).plan_shortest_reference_path(
-                retrieve_shortest=True, consider_least_lance_changes=True
-            )
+        chosen = _choose_route(_route_candidates(network, problem), xy, heading, check)
     except Exception as exc:  # the route planner signals "no route" with several exception types
-        # without the planner object's address, so that a rerun records the same reason
-        msg = re.sub(r" object at 0x[0-9a-fA-F]+", "", str(exc).splitlines()[0] if str(exc) else "")
-        raise ScenarioError(f"no route to the goal ({type(exc).__name__}: {msg})") from exc
-    path = resample_polyline(np.asarray(ref.reference_path), spacing=REF_SPACING)
+        chosen, reason = None, _no_route_reason(exc)
+    if chosen is None:
+        try:
+            retry = with_inferred_adjacency(network)
+            if goal_region is not None:
+                problem = _goal_lanelet_problem(retry, problem, goal_region)
+            chosen = _choose_route(_route_candidates(retry, problem), xy, heading, check)
+        except Exception as exc:
+            reason = reason or _no_route_reason(exc)
+    if chosen is None:
+        raise ScenarioError(
+            reason
+            or "no route to the goal (no route found runs in the ego's direction of travel"
+            + (" and passes the goal region)" if goal_region is not None else ")")
+        )
+    return _planner_path(np.asarray(chosen.reference_path), extension_m)
+
+
+def _planner_path(route: np.ndarray, extension_m: float) -> np.ndarray:
+    """A route as the planner reads it: resampled to 1 m, kinks smoothed, extended straight past
+    its end by ``extension_m``."""
+    path = resample_polyline(route, spacing=REF_SPACING)
     unkinked = remove_kinks(path)
     if len(unkinked) < len(path):
         path = resample_polyline(unkinked, spacing=REF_SPACING)
@@ -485,15 +658,22 @@ def reference_path(scenario: Scenario, problem: PlanningProblem, extension_m: fl
 
 
 def _initial_state(scenario: Scenario, problem: PlanningProblem) -> EgoState:
+    """The problem's initial state on the 0.1 s grid; a small negative speed (recorded noise of
+    a standing vehicle, e.g. -0.05 m/s in SinD) is 0, a larger one (reversing) is rejected."""
     st = problem.initial_state
     pos = _centre(st.position)
     ts = _centre(st.time_step)
+    v = float(_centre(getattr(st, "velocity", 0.0)) or 0.0)
+    if v < -MAX_REVERSE_NOISE:
+        raise ScenarioError(
+            f"initial speed {v:.3g} m/s: the ego reverses, and the planner drives forward only"
+        )
     return EgoState(
         time_step=round(float(ts) * float(scenario.dt) / STEP_DT),
         x=float(pos[0]),
         y=float(pos[1]),
         heading=float(_centre(st.orientation)),
-        v=float(_centre(getattr(st, "velocity", 0.0)) or 0.0),
+        v=0.0 if v < 0.0 else v,
         a=float(_centre(getattr(st, "acceleration", 0.0)) or 0.0),
     )
 
@@ -634,13 +814,8 @@ def _episode(
     v_max: float,
 ) -> Episode:
     initial = _initial_state(scenario, problem)
-    ref = reference_path(scenario, problem, extension_m=v_max * horizon_s + 10.0)
-    goal = goal_spec(scenario, problem, ref)
-    if goal.region is not None and shapely.LineString(ref).distance(goal.region) > 2.0:
-        # the route planner falls back to a "survival" route when it cannot reach the goal
-        raise ScenarioError(
-            "no route to the goal (the only route found does not pass the goal region)"
-        )
+    goal = goal_spec(scenario, problem)
+    ref = reference_path(scenario, problem, v_max * horizon_s + 10.0, goal.region)
     if last_obs is not None and last_obs > initial.time_step:
         last = last_obs
     elif goal.time_steps is not None and goal.time_steps[1] < 1e5:
