@@ -114,6 +114,7 @@ class ScenarioOutcome:
     seconds: float = 0.0
     scenario_id: str = ""
     sha256: str = ""
+    source_attribute: str = ""  # the file's own ``source`` (where its traffic comes from)
 
 
 def _shard_key(path: Path, digest: str) -> str:
@@ -337,6 +338,7 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
             Path(task.file), source=task.source, horizon_s=config.horizon_s
         )
         outcome.scenario_id = episodes[0].scenario_id
+        outcome.source_attribute = str(getattr(episodes[0].scenario, "source", "") or "")
         planner_config = PlannerConfig(
             horizon_s=config.horizon_s, samples=config.samples, occlusion=config.occlusion
         )
@@ -364,15 +366,36 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
 
 
 def warm_up() -> None:
-    """Import what ``run_scenario`` needs (seconds per process), so that a worker's start-up does
-    not count against the time limit of its first scenario."""
+    """Prepare a worker process: import what ``run_scenario`` needs (seconds per process), so
+    that start-up does not count against the time limit of its first scenario, then freeze the
+    objects alive now (``gc.freeze``). ``run_scenario`` ends with a full collection; without
+    the freeze each one walks the ~140,000 objects of the imported modules (about 0.15 s per
+    scenario, 7 % of a real-corpus build), with it only what the scenario left (milliseconds).
+    For worker processes only: frozen objects are never collected."""
     import commonroad_route_planner.reference_path_planner
     import commonroad_route_planner.route_planner  # noqa: F401
     import frenetix  # noqa: F401
 
+    import stylevla.dataset.rows
     import stylevla.dataset.store
     import stylevla.planner.occlusion
-    import stylevla.planner.rollout  # noqa: F401
+    import stylevla.planner.rollout
+    import stylevla.scenarios.road  # noqa: F401
+
+    gc.collect()
+    gc.freeze()
+
+
+_WARM = False
+
+
+def _run_scenario_ray(task: ScenarioTask, config: BuildConfig, data_dir: str) -> ScenarioOutcome:
+    """``run_scenario`` in a Ray worker, which runs ``warm_up`` before its first task."""
+    global _WARM
+    if not _WARM:
+        warm_up()
+        _WARM = True
+    return run_scenario(task, config, data_dir)
 
 
 # ------------------------------------------------------------------ stopping on signals
@@ -478,7 +501,7 @@ def _run_ray(
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(num_cpus=1, max_retries=0)(run_scenario)
+    remote = ray.remote(num_cpus=1, max_retries=0)(_run_scenario_ray)
     pending: dict = {}
     try:
         queue = list(reversed(tasks))
@@ -703,6 +726,7 @@ def _record(
                 "reason": outcome.reason,
                 "sha256": outcome.sha256,
                 "scenario_id": outcome.scenario_id,
+                "source_attribute": outcome.source_attribute,
             },
         )
     )

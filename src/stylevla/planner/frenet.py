@@ -406,15 +406,12 @@ class FrenetStylePlanner:
         r = self.sensor.range_m
         road = shapely.clip_by_rect(self._road, state.x - r, state.y - r, state.x + r, state.y + r)
         table = self.episode.obstacles
-        idx = table.present(state.time_step)
-        polys = table.footprints(state.time_step)
-        ego = shapely.Point(state.x, state.y)
-        near = [k for k, p in enumerate(polys) if p.distance(ego) < r]
-        speeds = table.v[idx[near], state.time_step] if near else np.zeros(0)
+        rows, polys = table.footprints(state.time_step, near=(state.x, state.y, r))
+        speeds = table.v[rows, state.time_step]
         ahead = self._ref[ref_index : ref_index + int(r / REF_SPACING) + 1]
         return OcclusionModel.from_scene(
             np.array([state.x, state.y]),
-            [polys[k] for k in near],
+            polys,
             road,
             ahead,
             self.sensor,
