@@ -46,7 +46,11 @@ BUNDLED = "bundled"
 #: smoothed (both gave "outside of projection domain"), each content / scenario id planned once.
 #: 3: one ego footprint (4.508 × 1.61 m, stylevla.constants) for the occlusion model and the
 #: synthetic generator too (they used 4.5 × 1.8), headings wrapped to (−π, π].
-BUILD_VERSION = 3
+#: 4: real files: the ego's own recording removed from the obstacles, time steps that
+#: disagree with the trajectories corrected (SinD 0.1 → 0.5 s, some highD 0.1 → 0.2 s),
+#: routes in the ego's direction, candidates from a state partly off the road may regain it
+#: within 1 s (synthetic scenarios plan as before).
+BUILD_VERSION = 4
 #: Default wall-clock limit per scenario file [s] and memory cap per worker process [GiB]. The
 #: slowest real files of the corpus take about a minute on a loaded 2-core machine; a worker
 #: holds about 250 MB.
@@ -115,6 +119,8 @@ class ScenarioOutcome:
     scenario_id: str = ""
     sha256: str = ""
     source_attribute: str = ""  # the file's own ``source`` (where its traffic comes from)
+    notes: list[str] = field(default_factory=list)  # what the loader corrected in the file
+    ego_records: dict[str, list[int]] = field(default_factory=dict)  # problem -> obstacle ids
 
 
 def _shard_key(path: Path, digest: str) -> str:
@@ -339,6 +345,12 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
         )
         outcome.scenario_id = episodes[0].scenario_id
         outcome.source_attribute = str(getattr(episodes[0].scenario, "source", "") or "")
+        outcome.notes = sorted({n for ep in episodes for n in ep.notes})
+        outcome.ego_records = {
+            str(ep.planning_problem_id): list(ep.ego_record_ids)
+            for ep in episodes
+            if ep.ego_record_ids
+        }
         planner_config = PlannerConfig(
             horizon_s=config.horizon_s, samples=config.samples, occlusion=config.occlusion
         )
@@ -727,6 +739,8 @@ def _record(
                 "sha256": outcome.sha256,
                 "scenario_id": outcome.scenario_id,
                 "source_attribute": outcome.source_attribute,
+                "notes": outcome.notes,
+                "ego_records": outcome.ego_records,
             },
         )
     )

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import re
 from collections import Counter
 from typing import Any
 
@@ -34,7 +35,16 @@ from stylevla.styles import STYLES
 
 #: Two styles "choose the same trajectory" when the ADE between their choices is below this.
 SAME_CHOICE_TOL = 1e-6
-_COLUMNS = ["scenario_id", "style", "future", "features", "style_gap", "conformance", "kept"]
+_COLUMNS = [
+    "scenario_id",
+    "source",
+    "style",
+    "future",
+    "features",
+    "style_gap",
+    "conformance",
+    "kept",
+]
 _J_RMS = FEATURE_NAMES.index("j_rms")
 _NS = len(STATE_COLUMNS)
 _IX, _IY, _IV, _IA = (STATE_COLUMNS.index(c) for c in ("x", "y", "v", "a"))
@@ -159,6 +169,114 @@ def _episodes(manifest: dict[str, Any]) -> dict[str, Any] | None:
     }
 
 
+_NUMBER = re.compile(r"\d+(\.\d+)?")
+
+
+def reason_kind(reason: str) -> str:
+    """A skip reason without what names one file (ids, numbers, paths): the group it counts in.
+
+    ``no usable planning problem (problem 801: no route ...)`` counts as ``no route ...``, so
+    that a file and a single planning problem skipped for the same cause group together.
+    """
+    text = str(reason)
+    m = re.match(r"no usable planning problem \(problem \d+: (.*)\)$", text)
+    if m and "; problem " not in m.group(1):
+        text = m.group(1)
+    for prefix in ("duplicate: same content", "duplicate: scenario id"):
+        if text.startswith(prefix):
+            return prefix
+    text = re.sub(r"(/[^\s,;()]+)+", "PATH", text)
+    text = re.sub(r"\b(obstacle|lanelet|problem|planning problem) -?\d+", r"\1 N", text)
+    text = _NUMBER.sub("N", text)
+    return text[:120]
+
+
+def _files(store: DatasetStore, manifest: dict[str, Any]) -> dict[str, Any]:
+    """Files planned (with and without instances) and skipped, by reason group.
+
+    The manifest says what is planned; ``failures.jsonl`` also holds the arguments skipped
+    before planning (duplicates) and single planning problems. A file planned on a rerun after
+    failing before counts as planned; a file's latest reason counts once.
+    """
+    scenarios = manifest.get("scenarios") or {}
+    done = {str(v.get("file")) for v in scenarios.values() if v.get("status") == "done"}
+    no_instance: Counter = Counter()
+    for v in scenarios.values():
+        if v.get("status") == "done" and not v.get("n_instances"):
+            ends = sorted({str(e.get("end_reason")) for e in v.get("episodes") or []})
+            no_instance["/".join(ends) or "no episode"] += 1
+    skipped: dict[str, str] = {}
+    problems: dict[str, str] = {}
+    for entry in store.load_failures():
+        name, reason = str(entry.get("file", "")), str(entry.get("reason", ""))
+        file, _, problem = name.partition("#planning_problem=")
+        if problem:
+            problems[name] = reason
+        elif file not in done:
+            skipped[file] = reason
+    for v in scenarios.values():
+        if v.get("status") == "failed":
+            skipped[str(v.get("file"))] = str(v.get("reason", ""))
+    return {
+        "planned": len(done),
+        "planned_without_instances": dict(no_instance.most_common()),
+        "skipped": len(skipped),
+        "skipped_by_reason": dict(Counter(reason_kind(r) for r in skipped.values()).most_common()),
+        "problems_skipped_by_reason": dict(
+            Counter(
+                reason_kind(r) for k, r in problems.items() if k.partition("#")[0] in done
+            ).most_common()
+        ),
+    }
+
+
+def _by_group(
+    groups: np.ndarray, styles: np.ndarray, kept: np.ndarray, filtered: bool, sids: np.ndarray
+) -> dict[str, dict[str, Any]]:
+    """Per group: scenarios, instances, kept (and %), instances per style."""
+    out: dict[str, dict[str, Any]] = {}
+    for g in sorted(set(groups.tolist()), key=lambda g: (-int((groups == g).sum()), g)):
+        m = groups == g
+        n = int(m.sum())
+        out[g] = {
+            "scenarios": len(set(sids[m].tolist())),
+            "instances": n,
+            "kept": int(kept[m].sum()) if filtered else None,
+            "kept_pct": 100.0 * float(kept[m].mean()) if filtered and n else None,
+            "styles": {s: int((m & (styles == s)).sum()) for s in _ordered(styles[m])},
+        }
+    return out
+
+
+def _origins(
+    manifest: dict[str, Any], sids: np.ndarray, sources: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Traffic source and country of every instance (``scenarios.origin``), the source read
+    from the ``source_attribute`` the manifest records per scenario (``unknown`` where a folder
+    built before it was recorded)."""
+    from stylevla.scenarios.origin import country, traffic_source
+
+    attr = {
+        str(v.get("scenario_id")): v.get("source_attribute")
+        for v in (manifest.get("scenarios") or {}).values()
+        if v.get("status") == "done"
+    }
+    cache: dict[tuple[str, str], tuple[str, str]] = {}
+    src, ctry = [], []
+    for sid, source in zip(sids.tolist(), sources.tolist(), strict=True):
+        key = (sid, source)
+        if key not in cache:
+            synthetic = source == "synthetic"
+            a = attr.get(sid)
+            cache[key] = (
+                traffic_source(a, synthetic) if a is not None or synthetic else "unknown",
+                country(sid),
+            )
+        src.append(cache[key][0])
+        ctry.append(cache[key][1])
+    return np.asarray(src, dtype=object), np.asarray(ctry, dtype=object)
+
+
 def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """All statistics of a dataset folder as JSON-ready dicts.
 
@@ -166,7 +284,10 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
     filled), ``n_kept`` (None if not filtered), ``threshold`` (from filter.json, or None),
     ``table`` = {"all": {style: row}, "kept": {style: row} | None}, ``kept_pct`` = {style: %}
     (None if not filtered), ``separability`` = {"all": [...], "kept": [...] | None},
-    ``episodes`` (None if the manifest lists no scenarios) and ``n_failures``.
+    ``episodes`` (None if the manifest lists no scenarios), ``n_failures``, ``files`` (planned,
+    planned without instances by end reason, skipped by reason group: ``_files``) and
+    ``by_source`` / ``by_country`` (``_by_group`` rows per traffic source and country,
+    ``scenarios.origin``).
     A row is ``{samples, pct, avg_velocity, rms_accel, rms_jerk, path_length}``.
     """
     store = DatasetStore(data_dir)
@@ -199,6 +320,13 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
         except (ValueError, KeyError):
             threshold = None
 
+    manifest = store.load_manifest()
+    sids = np.asarray(table["scenario_id"].to_pylist(), dtype=object)
+    sources = np.asarray(
+        ["" if x is None else x for x in table["source"].to_pylist()], dtype=object
+    )
+    origin_source, origin_country = _origins(manifest, sids, sources)
+
     kept_pct = None
     if filtered:
         kept_pct = {
@@ -223,8 +351,11 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
             "all": _separability(styles, gaps, everything),
             "kept": _separability(styles, gaps, kept) if filtered else None,
         },
-        "episodes": _episodes(store.load_manifest()),
+        "episodes": _episodes(manifest),
         "n_failures": len(store.load_failures()),
+        "files": _files(store, manifest),
+        "by_source": _by_group(origin_source, styles, kept, filtered, sids),
+        "by_country": _by_group(origin_country, styles, kept, filtered, sids),
     }
 
 
@@ -323,6 +454,38 @@ def format_stats(stats: dict[str, Any]) -> list[Table | Text]:
         for k, v in ep["by_end_reason"].items():
             e.add_row(f"end: {k}", str(v))
         out.append(e)
+    for key, title in (("by_source", "traffic source"), ("by_country", "country")):
+        groups = stats.get(key) or {}
+        if not groups:
+            continue
+        g = Table(title=f"Instances by {title}")
+        g.add_column(title.capitalize())
+        for col in ("Scenarios", "Instances", "Kept (%)", *(s.capitalize() for s in STYLES)):
+            g.add_column(col, justify="right")
+        for name, row in groups.items():
+            kept = "–" if row["kept"] is None else f"{row['kept']} ({row['kept_pct']:.1f}%)"
+            g.add_row(
+                name,
+                str(row["scenarios"]),
+                str(row["instances"]),
+                kept,
+                *(str(row["styles"].get(s, 0)) for s in STYLES),
+            )
+        out.append(g)
+    files = stats.get("files")
+    if files and (files["planned"] or files["skipped"]):
+        f = Table(title="Files")
+        f.add_column("Files")
+        f.add_column("Count", justify="right")
+        f.add_row("planned", str(files["planned"]))
+        for k, v in files["planned_without_instances"].items():
+            f.add_row(f"  planned, no instance (episodes end: {k})", str(v))
+        f.add_row("skipped", str(files["skipped"]))
+        for k, v in files["skipped_by_reason"].items():
+            f.add_row(f"  {k}", str(v))
+        for k, v in files["problems_skipped_by_reason"].items():
+            f.add_row(f"planning problem skipped (file planned): {k}", str(v))
+        out.append(f)
     out.append(Text(f"Failures (failures.jsonl): {stats['n_failures']}"))
     return out
 

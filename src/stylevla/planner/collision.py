@@ -86,9 +86,34 @@ class CollisionWorld:
             tvo.append_obstacle(pycrcc.RectOBB(hl, hw, hi, xi, yi))
         return tvo
 
-    def collides(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray, start_step: int) -> bool:
-        """Whether the trajectory hits an obstacle or leaves the road (boundary contact)."""
+    def collides(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        heading: np.ndarray,
+        start_step: int,
+        boundary_from: int = 0,
+    ) -> bool:
+        """Whether the trajectory hits an obstacle or leaves the road (boundary contact); the
+        road boundary is checked from its ``boundary_from``-th state on (see ``on_road``)."""
         tvo = self.ego_object(x, y, heading, start_step)
         if self.obstacles.collide(tvo):
             return True
-        return self.boundary is not None and self.boundary.collide(tvo)
+        if self.boundary is None or boundary_from >= len(x):
+            return False
+        if boundary_from > 0:
+            tvo = self.ego_object(
+                x[boundary_from:], y[boundary_from:], heading[boundary_from:], start_step
+            )
+        return self.boundary.collide(tvo)
+
+    def on_road(self, x: float, y: float, heading: float) -> bool:
+        """Whether the ego's box at this pose is clear of the road boundary. Recorded egos can
+        start partly off the road (cutting a corner: ``C-DEU_AachenBendplatz-1_141600``); every
+        candidate from there touches the boundary at its first state, so the planner then lets
+        candidates return to the road within a second (``boundary_from``)."""
+        if self.boundary is None:
+            return True
+        return not self.boundary.collide(
+            self.ego_object(np.array([x]), np.array([y]), np.array([heading]), 0)
+        )

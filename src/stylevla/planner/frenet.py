@@ -38,6 +38,8 @@ from stylevla.styles import STYLE_COST_TERMS, STYLES, TABLE_I
 #: behind the ego; frenetix projects the rear axle into the curvilinear frame, and such a frame is
 #: "x and/or y coordinate outside of projection domain". The crop keeps 15 m behind the ego.
 REF_BEHIND_M = 20.0
+#: Steps (0.1 s) a candidate from a state partly off the road may touch the road boundary.
+OFF_ROAD_STEPS = 10
 #: Cost terms identical for every style: Frenetix's default ``distance_to_reference_path`` weight.
 SHARED_COST_WEIGHTS: dict[str, float] = {"distance_to_reference_path": 5.0}
 COST_TERMS: tuple[str, ...] = STYLE_COST_TERMS + tuple(SHARED_COST_WEIGHTS)
@@ -368,6 +370,8 @@ class FrenetStylePlanner:
         # for (a matrix product may round differently by shape and flip near-ties)
         total = np.stack([(costs * w).sum(axis=1) for w in weights], axis=1)  # (N, n_styles)
         free: dict[int, bool] = {}
+        # an ego that starts partly off the road must get back onto it within a second
+        boundary_from = 0 if self.world.on_road(state.x, state.y, state.heading) else OFF_ROAD_STEPS
         choices: dict[str, int | None] = {}
         trajectories: dict[str, Trajectory | None] = {}
         for k, style in enumerate(styles):
@@ -376,7 +380,7 @@ class FrenetStylePlanner:
                 i = int(i)
                 if i not in free:
                     free[i] = not self.world.collides(
-                        gx[i, 1:], gy[i, 1:], gh[i, 1:], state.time_step + 1
+                        gx[i, 1:], gy[i, 1:], gh[i, 1:], state.time_step + 1, boundary_from
                     )
                 if free[i]:
                     choice = i

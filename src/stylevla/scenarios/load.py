@@ -52,6 +52,16 @@ GOAL_ROUTE_TOL_M = 2.0
 #: standing vehicles small negative speeds (SinD: -0.05 m/s), which frenetix refuses ("curvilinear
 #: velocity is negative"); below it the ego reverses, which the planner cannot do.
 MAX_REVERSE_NOISE = 0.5
+#: The ego's own recording among the obstacles (``ego_records``): an obstacle overlapping the
+#: ego's initial box when it first appears within this many 0.1 s steps of the start ...
+EGO_RECORD_STEPS = 10
+#: ... heading the same way within this angle [rad].
+EGO_RECORD_HEADING = 0.5
+#: Obstacle speeds from positions may differ from the recorded ones by this share before the
+#: time step is questioned (``check_time_step``) ...
+TIME_SCALE_TOLERANCE = 0.05
+#: ... compared where the recorded speed exceeds this [m/s].
+TIME_SCALE_MIN_SPEED = 1.0
 #: Largest absolute coordinate accepted [m]: UTM northings stay below 1e7 m.
 MAX_COORDINATE_M = 1e7
 #: Largest extent (bounding-box diagonal) of a lanelet network accepted [m]. The largest map of
@@ -103,6 +113,23 @@ class ObstacleTable:
     @property
     def n_steps(self) -> int:
         return self.x.shape[1] if self.x.ndim == 2 else 0
+
+    def without(self, rows: np.ndarray) -> ObstacleTable:
+        """The table without the obstacles in ``rows``."""
+        keep = np.setdiff1d(np.arange(len(self.ids)), rows)
+        dropped = {int(self.ids[k]) for k in rows}
+        return ObstacleTable(
+            ids=self.ids[keep],
+            types=[self.types[k] for k in keep],
+            length=self.length[keep],
+            width=self.width[keep],
+            static=self.static[keep],
+            x=self.x[keep],
+            y=self.y[keep],
+            heading=self.heading[keep],
+            v=self.v[keep],
+            polygons={k: v for k, v in self.polygons.items() if k not in dropped},
+        )
 
     def present(self, step: int) -> np.ndarray:
         """Indices of obstacles that exist at ``step``."""
@@ -195,6 +222,10 @@ class Episode:
     obstacles: ObstacleTable
     last_step: int
     desired_speed: float
+    #: Obstacles removed as the ego's own recording (``ego_records``).
+    ego_record_ids: tuple[int, ...] = ()
+    #: What the loader corrected in the file (``check_time_step``), one line each.
+    notes: tuple[str, ...] = ()
 
 
 def file_sha256(path: Path) -> str:
@@ -345,6 +376,113 @@ def obstacle_table(scenario: Scenario, n_steps: int) -> ObstacleTable:
         heading=stack[:, :, 2],
         v=stack[:, :, 3],
         polygons=polygons,
+    )
+
+
+def ego_records(table: ObstacleTable, initial: EgoState) -> np.ndarray:
+    """Rows of ``table`` that are the ego's own recording: dynamic obstacles whose box overlaps
+    the ego's initial box, heading the same way (within ``EGO_RECORD_HEADING``), when they
+    first appear within ``EGO_RECORD_STEPS`` of the start.
+
+    Files made from recorded data or simulations keep the vehicle a planning problem was cut
+    from among the obstacles: MONA's and inD's cooperative files at the ego's very position,
+    highD's one step late, SUMO's a few tenths of a second ahead. Every candidate then
+    "collides" at the first step and the file gave no instance. Two real vehicles cannot
+    overlap, so nothing else is removed.
+    """
+    from stylevla.constants import EGO_LENGTH, EGO_WIDTH
+
+    t0 = initial.time_step
+    window = slice(t0, min(t0 + EGO_RECORD_STEPS + 1, table.n_steps))
+    ego = box_polygon(initial.x, initial.y, initial.heading, EGO_LENGTH, EGO_WIDTH)
+    reach = 0.5 * math.hypot(EGO_LENGTH, EGO_WIDTH)
+    rows = []
+    for k in np.flatnonzero(~table.static):
+        steps = np.flatnonzero(np.isfinite(table.x[k, window]))
+        if len(steps) == 0:
+            continue
+        j = t0 + int(steps[0])
+        x, y, h = table.x[k, j], table.y[k, j], table.heading[k, j]
+        if math.hypot(x - initial.x, y - initial.y) > reach + 0.5 * math.hypot(
+            table.length[k], table.width[k]
+        ):
+            continue
+        turn = abs((h - initial.heading + math.pi) % (2 * math.pi) - math.pi)
+        if turn <= EGO_RECORD_HEADING and ego.intersects(
+            box_polygon(x, y, h, table.length[k], table.width[k])
+        ):
+            rows.append(k)
+    return np.asarray(rows, dtype=int)
+
+
+def speed_ratio(scenario: Scenario) -> tuple[float, float] | None:
+    """How much faster the dynamic obstacles' positions advance than their recorded speeds say:
+    (median ratio over obstacles, share of obstacles within 5 % of it), from exact states at
+    recorded speeds above ``TIME_SCALE_MIN_SPEED``; None with fewer than two obstacles to
+    compare."""
+    dt = float(scenario.dt)
+    ratios = []
+    for obs in scenario.dynamic_obstacles:
+        states = [obs.initial_state]
+        if obs.prediction is not None and hasattr(obs.prediction, "trajectory"):
+            states += list(obs.prediction.trajectory.state_list)
+        rows = [
+            (float(st.time_step), *np.asarray(st.position, dtype=float), float(st.velocity))
+            for st in states
+            if isinstance(getattr(st, "position", None), np.ndarray)
+            and isinstance(getattr(st, "velocity", None), (int, float, np.floating))
+            and isinstance(st.time_step, (int, np.integer))
+        ]
+        if len(rows) < 3:
+            continue
+        a = np.asarray(rows)
+        steps = np.diff(a[:, 0])
+        v = 0.5 * (np.abs(a[1:, 3]) + np.abs(a[:-1, 3]))
+        ok = (steps > 0) & (v > TIME_SCALE_MIN_SPEED)
+        if ok.sum() < 2:
+            continue
+        moved = np.hypot(np.diff(a[:, 1]), np.diff(a[:, 2]))[ok] / (steps[ok] * dt)
+        ratios.append(float(np.median(moved / v[ok])))
+    if len(ratios) < 2:
+        return None
+    r = np.asarray(ratios)
+    ratio = float(np.median(r))
+    return ratio, float(np.mean(np.abs(r - ratio) <= 0.05 * ratio))
+
+
+def check_time_step(scenario: Scenario) -> str | None:
+    """Make the scenario's time step agree with its trajectories; returns a note when it was
+    corrected, raises ``ScenarioError`` when they disagree in a way that cannot be read.
+
+    Some published files state a time step their trajectories do not have: the SinD files of
+    the corpus say 0.1 s while their positions advance 5.0× faster than their recorded speeds
+    (pedestrians would walk at 5 m/s and cars cross the intersection at 130 km/h; at 0.5 s
+    they walk at 1.0 m/s), several highD files 2.0× (trucks at 176 km/h), an inD file states
+    1/30 s for 25 Hz data (1.20×). When at least three quarters of the obstacles agree on the
+    ratio r (within 5 %), the states are r·dt apart and ``scenario.dt`` is set so (snapped to
+    a multiple of 0.01 s within 2 %); a ratio within ``TIME_SCALE_TOLERANCE`` of 1 is left
+    alone; any other disagreement beyond 25 % rejects the file.
+    """
+    found = speed_ratio(scenario)
+    if found is None:
+        return None
+    ratio, agree = found
+    if abs(ratio - 1.0) <= TIME_SCALE_TOLERANCE:
+        return None
+    dt = float(scenario.dt)
+    if agree >= 0.75:
+        true_dt = dt * ratio
+        snapped = round(true_dt, 2)
+        scenario.dt = snapped if abs(snapped - true_dt) <= 0.02 * true_dt else round(true_dt, 4)
+        return (
+            f"time step {dt:.4g} s read as {scenario.dt:g} s: the obstacles' positions advance "
+            f"{ratio:.2f}x faster than their recorded speeds"
+        )
+    if abs(ratio - 1.0) <= 0.25:
+        return None
+    raise ScenarioError(
+        f"the obstacles' positions advance {ratio:.2f}x faster than their recorded speeds: the "
+        f"file's time step ({dt:.4g} s) does not match its trajectories"
     )
 
 
@@ -782,6 +920,7 @@ def load_episodes(
     pp_dict = getattr(problems, "planning_problem_dict", {}) or {}
     if not pp_dict:
         raise ScenarioError("file has no planning problem")
+    note = check_time_step(scenario)
     sha = file_sha256(path)
     episodes: list[Episode] = []
     failures: list[tuple[int, str]] = []
@@ -799,6 +938,9 @@ def load_episodes(
     if not episodes:
         reasons = "; ".join(f"problem {i}: {r}" for i, r in failures)
         raise ScenarioError(f"no usable planning problem ({reasons})")
+    if note:
+        for ep in episodes:
+            ep.notes = (*ep.notes, note)
     return episodes, failures
 
 
@@ -830,6 +972,11 @@ def _episode(
         target = min(s[i0] + reach, s[-1] - v_max * horizon_s - 10.0)
         goal.center = np.array([np.interp(target, s, ref[:, 0]), np.interp(target, s, ref[:, 1])])
     n_steps = max(last, initial.time_step) + round(horizon_s / STEP_DT) + 1
+    obstacles = obstacle_table(scenario, n_steps)
+    own = ego_records(obstacles, initial)
+    own_ids = tuple(int(obstacles.ids[k]) for k in own)
+    if len(own):
+        obstacles = obstacles.without(own)
     return Episode(
         scenario_id=str(scenario.scenario_id),
         planning_problem_id=pp_id,
@@ -840,7 +987,8 @@ def _episode(
         initial=initial,
         goal=goal,
         reference_path=ref,
-        obstacles=obstacle_table(scenario, n_steps),
+        obstacles=obstacles,
         last_step=last,
         desired_speed=_desired_speed(initial, goal),
+        ego_record_ids=own_ids,
     )
