@@ -496,7 +496,15 @@ def review(data_dir: Path, scenario_id: str) -> None:
     "--ratios",
     default="0.8,0.1,0.1",
     show_default=True,
-    help="train,val,test shares (split by scenario).",
+    help="train,val,test shares of the maps (or scenarios, see --split-by).",
+)
+@click.option(
+    "--split-by",
+    type=click.Choice(["map", "scenario"]),
+    default="map",
+    show_default=True,
+    help="Keep every scenario of a map (COUNTRY_CITY-N: they share their roads) in one split, "
+    "or only each scenario.",
 )
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
@@ -528,6 +536,7 @@ def export(
     include_all,
     template_path,
     held_out_commands,
+    split_by,
 ) -> None:
     """Export instruction data (LLaVA JSON, HF datasets Parquet, LLaMA-Factory/ms-swift layout)."""
     from stylevla.export.llava import export_dataset
@@ -555,6 +564,7 @@ def export(
             rejects=load_rejects(data_dir),
             template=load_template(template_path) if template_path else DEFAULT_TEMPLATE,
             held_out_eval=held_out_commands,
+            split_by=split_by,
         )
     except ValueError as exc:
         _fail(exc)
@@ -568,7 +578,7 @@ def export(
         f"{c['rejected']} rejected in review, {c['no_image']} without a {view} frame) to {out}"
     )
     table = Table(title=f"{view.upper()} export: samples per split and style")
-    for col in ("split", "samples", "scenarios", *STYLES):
+    for col in ("split", "samples", "scenarios", "maps", *STYLES):
         table.add_column(col, justify="right")
     for split in ("train", "val", "test"):
         rep = summary["split_report"][split]
@@ -576,6 +586,7 @@ def export(
             split,
             str(rep["samples"]),
             str(rep["scenarios"]),
+            str(rep["maps"]),
             *(
                 f"{rep['styles'][s]['count']} ({100 * rep['styles'][s]['share']:.0f}%)"
                 for s in STYLES

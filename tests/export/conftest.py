@@ -43,16 +43,22 @@ def colour(index: int) -> tuple[int, int, int]:
 
 
 def build_export_data(
-    data_dir: Path, n_scenarios: int = 6, steps: int = 2, horizon_s: float = 5.0
+    data_dir: Path,
+    n_scenarios: int = 6,
+    steps: int = 2,
+    horizon_s: float = 5.0,
+    maps: int | None = None,
 ) -> ExportData:
     """``n_scenarios`` scenarios × 5 styles × ``steps`` steps, with non-round kinematics (so
     rounding matters), several agents, some instances not kept or unfiltered, some without a
-    BEV or FPV render and one BEV path pointing at a missing file."""
+    BEV or FPV render and one BEV path pointing at a missing file. Each scenario is a map of
+    its own, or with ``maps`` the (CommonRoad) scenarios share that many maps
+    (``ZAM_Export-{k % maps}``)."""
     store = DatasetStore(data_dir)
     data = ExportData(data_dir)
     index = 0
     for k in range(n_scenarios):
-        sid = f"ZAM_Export-{k}_1_T-1"
+        sid = f"ZAM_Export-{k}_1_T-1" if maps is None else f"ZAM_Export-{k % maps}_{k + 1}_T-1"
         shard = []
         for si, style in enumerate(STYLES):
             for step in range(steps):
@@ -66,6 +72,8 @@ def build_export_data(
                     conformance=90.0,
                     kept=(k + si + step) % 4 != 0,
                 )
+                if maps is not None:
+                    row["source"] = "commonroad"  # synthetic scenarios are maps of their own
                 if index == 3:
                     row["kept"] = None  # never filtered
                 row["agents"] = [

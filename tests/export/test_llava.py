@@ -78,6 +78,35 @@ def test_no_scenario_in_two_splits(bev_export):
     assert {s: sorted(k for k, v in seen.items() if v == s) for s in SPLITS} == meta["scenarios"]
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_default_split_never_puts_one_map_in_two_splits(tmp_path, seed):
+    """12 scenarios on 4 maps: by map (the default) each map's scenarios share a split, by
+    scenario they need not; export_meta.json says which, and how each source is spread."""
+    from stylevla.scenarios.origin import map_id
+
+    data = build_export_data(tmp_path / "data", n_scenarios=12, steps=1, maps=4)
+    splits_of_map: dict[str, dict[str, set[str]]] = {}
+    for by in ("map", "scenario"):
+        out = tmp_path / by
+        options = {} if by == "map" else {"split_by": by}
+        summary = export_dataset(
+            data.data_dir, out, ratios=(0.5, 0.25, 0.25), seed=seed, include_all=True, **options
+        )
+        assert summary["settings"]["split_by"] == by
+        of_map = splits_of_map.setdefault(by, {})
+        for split, recs in _records(out).items():
+            for rec in recs:
+                of_map.setdefault(map_id(rec["meta"]["scenario_id"]), set()).add(split)
+        assert sum(summary["split_report"][s]["maps"] for s in SPLITS) >= 4
+        sources = json.loads((out / META_NAME).read_text(encoding="utf-8"))["source_report"]
+        assert set(sources) == {"unknown"}  # a folder without a build manifest: no source
+        exported = sum(v["samples"] for v in sources["unknown"].values())
+        assert exported == summary["counts"]["exported"]
+    assert all(len(v) == 1 for v in splits_of_map["map"].values())
+    assert set().union(*splits_of_map["map"].values()) == set(SPLITS)  # 4 maps: none empty
+    assert sum(summary["split_report"][s]["maps"] for s in SPLITS) > 4  # by scenario: shared
+
+
 def test_only_kept_and_rendered_instances_unless_include_all(export_data, bev_export, tmp_path):
     out, summary = bev_export
     ids = {r["id"] for r in _all(out)}
@@ -270,6 +299,8 @@ def test_bad_options_and_empty_inputs_are_clear_errors(export_data, tmp_path):
         export_dataset(export_data.data_dir, tmp_path / "o", view="side")
     with pytest.raises(ValueError, match="ratios"):
         export_dataset(export_data.data_dir, tmp_path / "o", ratios=(0.5, 0.1, 0.1))
+    with pytest.raises(ValueError, match="split_by must be one of map, scenario"):
+        export_dataset(export_data.data_dir, tmp_path / "o", split_by="country")
     with pytest.raises(ValueError, match="no instances"):
         export_dataset(tmp_path / "empty", tmp_path / "o")
     all_ids = set(export_data.rows)

@@ -76,8 +76,80 @@ def test_split_report_counts_samples_scenarios_and_style_shares():
     assert report["test"] == {
         "samples": 0,
         "scenarios": 0,
+        "maps": 0,
         "styles": {s: {"count": 0, "share": 0.0} for s in STYLES},
     }
     assert report["all"]["samples"] == 5 and report["all"]["scenarios"] == 3
     with pytest.raises(ValueError, match="no split"):
         split_report([{"scenario_id": "zzz", "style": "comfort"}], assignment)
+
+
+# ------------------------------------------------------------------ by map
+MAP_IDS = [
+    f"{m}_{k}_T-1"
+    for m in ("DEU_Flensburg-1", "DEU_Flensburg-2", "USA_US101-3", "CHN_SIND-831", "ESP_Ceuta-7")
+    for k in range(1, 7)
+] + ["C-DEU_MONAMerge-2_560_T-639", "DEU_MONAMerge-2_1680_T-1759", "DEU_test_standstill"]
+
+
+def test_map_ids_are_the_scenario_id_up_to_its_second_number():
+    from stylevla.scenarios.origin import map_id
+
+    assert map_id("DEU_Flensburg-1_3_T-1") == map_id("DEU_Flensburg-1_7_T-1") == "DEU_Flensburg-1"
+    assert map_id("C-DEU_MONAMerge-2_560_T-639") == "DEU_MONAMerge-2"  # cooperative prefix
+    assert map_id("DEU_LocationALower26-1_260_T-75") == "DEU_LocationALower26-1"
+    assert map_id("DEU_test_standstill") == "DEU_test_standstill"  # no number: its own map
+    assert map_id("ZAM_SynthStraight-4_11_T-1", synthetic=True) == "ZAM_SynthStraight-4_11_T-1"
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_map_split_never_puts_one_map_in_two_splits(seed):
+    from stylevla.export.splits import split_by_map
+    from stylevla.scenarios.origin import map_id
+
+    assignment = split_by_map(MAP_IDS, (0.6, 0.2, 0.2), seed)
+    assert set(assignment) == set(MAP_IDS)
+    splits_of_map: dict[str, set[str]] = {}
+    for sid, split in assignment.items():
+        splits_of_map.setdefault(map_id(sid), set()).add(split)
+    assert all(len(v) == 1 for v in splits_of_map.values()), splits_of_map
+    assert set(assignment.values()) == set(SPLITS)  # 7 maps: every split gets one
+    # the scenario split of the same ids puts maps into several splits (the leak it avoids)
+    by_scenario = split_by_scenario(MAP_IDS, (0.6, 0.2, 0.2), seed)
+    leaked: dict[str, set[str]] = {}
+    for sid, split in by_scenario.items():
+        leaked.setdefault(map_id(sid), set()).add(split)
+    assert any(len(v) > 1 for v in leaked.values())
+
+
+def test_the_scenario_split_is_the_group_split_with_one_scenario_per_group():
+    from stylevla.export.splits import split_by_group, split_scenarios
+
+    assert split_by_scenario(IDS, seed=3) == split_by_group({i: i for i in IDS}, seed=3)
+    assert split_scenarios(IDS, "scenario", seed=3) == split_by_scenario(IDS, seed=3)
+    with pytest.raises(ValueError, match="split_by must be one of map, scenario"):
+        split_scenarios(IDS, "country")
+
+
+def test_synthetic_scenarios_are_maps_of_their_own():
+    from stylevla.export.splits import split_by_map
+
+    ids = [f"ZAM_SynthStraight-1_{k}_T-1" for k in range(1, 31)]
+    together = split_by_map(ids, seed=0)
+    apart = split_by_map(ids, seed=0, synthetic=ids)
+    assert len(set(together.values())) == 1  # one map "ZAM_SynthStraight-1"
+    assert set(apart.values()) == set(SPLITS)
+
+
+def test_source_report_gives_each_source_per_split():
+    from stylevla.export.splits import source_report, split_by_map
+
+    assignment = split_by_map(MAP_IDS, (0.6, 0.2, 0.2), 0)
+    source_of = {s: ("SinD" if s.startswith("CHN") else "other") for s in MAP_IDS}
+    rows = [{"scenario_id": s, "style": "default"} for s in MAP_IDS]
+    report = source_report(rows, assignment, source_of)
+    assert set(report) == {"SinD", "other"}
+    sind = report["SinD"]
+    assert sum(v["samples"] for v in sind.values()) == 6
+    assert sum(v["maps"] for v in sind.values()) == 1  # one map, one split
+    assert sum(v["share"] for v in report["other"].values()) == pytest.approx(1.0)

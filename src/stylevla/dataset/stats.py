@@ -20,6 +20,7 @@ import itertools
 import os
 import re
 from collections import Counter
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -188,7 +189,7 @@ def reason_kind(reason: str) -> str:
     text = re.sub(r"(/[^\s,;()]+)+", "PATH", text)
     text = re.sub(r"\b(obstacle|lanelet|problem|planning problem) -?\d+", r"\1 N", text)
     text = _NUMBER.sub("N", text)
-    return text[:120]
+    return text[:200]
 
 
 def _files(store: DatasetStore, manifest: dict[str, Any]) -> dict[str, Any]:
@@ -248,12 +249,13 @@ def _by_group(
     return out
 
 
-def _origins(
-    manifest: dict[str, Any], sids: np.ndarray, sources: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Traffic source and country of every instance (``scenarios.origin``), the source read
-    from the ``source_attribute`` the manifest records per scenario (``unknown`` where a folder
-    built before it was recorded)."""
+def scenario_origins(
+    manifest: dict[str, Any], scenarios: Iterable[tuple[str, str]]
+) -> dict[str, tuple[str, str]]:
+    """Traffic source and country (``scenarios.origin``) of each (scenario id, instance
+    ``source``) pair: the source group from the ``source_attribute`` the manifest records per
+    scenario (``unknown`` for a folder built before it was recorded), ``synthetic`` for
+    generated scenarios."""
     from stylevla.scenarios.origin import country, traffic_source
 
     attr = {
@@ -261,20 +263,25 @@ def _origins(
         for v in (manifest.get("scenarios") or {}).values()
         if v.get("status") == "done"
     }
-    cache: dict[tuple[str, str], tuple[str, str]] = {}
-    src, ctry = [], []
-    for sid, source in zip(sids.tolist(), sources.tolist(), strict=True):
-        key = (sid, source)
-        if key not in cache:
-            synthetic = source == "synthetic"
-            a = attr.get(sid)
-            cache[key] = (
-                traffic_source(a, synthetic) if a is not None or synthetic else "unknown",
-                country(sid),
-            )
-        src.append(cache[key][0])
-        ctry.append(cache[key][1])
-    return np.asarray(src, dtype=object), np.asarray(ctry, dtype=object)
+    out: dict[str, tuple[str, str]] = {}
+    for sid, source in scenarios:
+        if sid in out:
+            continue
+        synthetic = source == "synthetic"
+        a = attr.get(sid)
+        group = traffic_source(a, synthetic) if a is not None or synthetic else "unknown"
+        out[sid] = (group, country(sid))
+    return out
+
+
+def _origins(
+    manifest: dict[str, Any], sids: np.ndarray, sources: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Traffic source and country of every instance (``scenario_origins``)."""
+    of = scenario_origins(manifest, zip(sids.tolist(), sources.tolist(), strict=True))
+    src = np.asarray([of[sid][0] for sid in sids.tolist()], dtype=object)
+    ctry = np.asarray([of[sid][1] for sid in sids.tolist()], dtype=object)
+    return src, ctry
 
 
 def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:

@@ -10,8 +10,10 @@ Design:
   format is written from those same samples, so LLaVA, HF and LLaMA-Factory files agree;
 - the human turn is ``<image>\\n`` + the view's prompt (``prompts``), the gpt turn is
   ``answer.format_answer`` of the future truncated to the horizon;
-- splits are by scenario (``splits.split_by_scenario``); the style command of an instance comes
-  from ``prompts.command_rng(seed, instance_id)``, so it does not depend on what else is exported;
+- splits are by map by default, by scenario on request (``splits.split_scenarios``; a map's
+  scenarios share their roads), with each traffic source's spread over the splits in
+  ``export_meta.json``; the style command of an instance comes from
+  ``prompts.command_rng(seed, instance_id)``, so it does not depend on what else is exported;
 - deterministic: samples are sorted by instance id and nothing time- or machine-dependent is
   written, so the same inputs and seed give byte-identical JSON and Parquet files;
 - every file is written atomically; images are hard-linked from ``DATA_DIR/renders`` where the
@@ -48,7 +50,14 @@ from stylevla.export.prompts import (
     human_turn,
     style_command,
 )
-from stylevla.export.splits import SPLITS, check_ratios, split_by_scenario, split_report
+from stylevla.export.splits import (
+    SPLIT_BY,
+    SPLITS,
+    check_ratios,
+    source_report,
+    split_report,
+    split_scenarios,
+)
 
 VIEWS: tuple[str, ...] = ("bev", "fpv")
 IMAGES_DIR = "images"
@@ -64,6 +73,7 @@ HF_CHUNK_ROWS = 100
 _COLUMNS = [
     "instance_id",
     "scenario_id",
+    "source",
     "style",
     "horizon_s",
     "ego_history",
@@ -427,6 +437,7 @@ def export_dataset(
     *,
     template: PromptTemplate = DEFAULT_TEMPLATE,
     held_out_eval: bool = False,
+    split_by: str = "map",
 ) -> dict[str, Any]:
     """Export ``DATA_DIR``'s instances to ``out_dir`` (layout in the module docstring).
 
@@ -438,9 +449,13 @@ def export_dataset(
     (the review reject list, ``stylevla.render.review.load_rejects``). The future is truncated to
     ``horizon``; instances planned for a shorter horizon are an error. ``template`` words the
     prompts; ``held_out_eval`` gives the val and test samples paraphrases from
-    ``HELD_OUT_COMMANDS`` (train never gets them). Raises ``ValueError`` with a readable message
-    for bad options or when nothing is left to export.
+    ``HELD_OUT_COMMANDS`` (train never gets them). ``split_by`` (``map`` or ``scenario``) keeps
+    every scenario of a map, or each scenario, in one split; ``ratios`` are shares of those.
+    Raises ``ValueError`` with a readable message for bad options or when nothing is left to
+    export.
     """
+    if split_by not in SPLIT_BY:
+        raise ValueError(f"split_by must be one of {', '.join(SPLIT_BY)}, got {split_by!r}")
     if view not in VIEWS:
         raise ValueError(f"view must be one of {', '.join(VIEWS)}, got {view!r}")
     horizon = _check_horizon(horizon)
@@ -462,7 +477,10 @@ def export_dataset(
     _check_rows_horizon(selected, horizon)
 
     sel_rows = [row for row, _ in selected]
-    assignment = split_by_scenario([r["scenario_id"] for r in sel_rows], ratios, seed)
+    synthetic = {r["scenario_id"] for r in sel_rows if r.get("source") == "synthetic"}
+    assignment = split_scenarios(
+        [r["scenario_id"] for r in sel_rows], split_by, ratios, seed, synthetic
+    )
     samples = [
         _sample(row, view, horizon, seed, assignment[row["scenario_id"]], template, held_out_eval)
         for row in sel_rows
@@ -490,9 +508,13 @@ def export_dataset(
             "include_all": bool(include_all),
             "n_rejects": len(rejects),
             "held_out_eval": bool(held_out_eval),
+            "split_by": split_by,
         },
         "counts": counts,
-        "split_report": split_report(sel_rows, assignment),
+        "split_report": split_report(sel_rows, assignment, synthetic),
+        "source_report": source_report(
+            sel_rows, assignment, _traffic_sources(store, sel_rows), synthetic
+        ),
         "scenarios": {
             split: sorted(sid for sid, name in assignment.items() if name == split)
             for split in SPLITS
@@ -507,6 +529,14 @@ def export_dataset(
     }
     atomic_write_json(out_dir / META_NAME, summary)
     return {k: v for k, v in summary.items() if k not in ("scenarios", "template")}
+
+
+def _traffic_sources(store: DatasetStore, rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:
+    """Scenario id -> traffic source (``dataset.stats.scenario_origins``)."""
+    from stylevla.dataset.stats import scenario_origins
+
+    pairs = {(r["scenario_id"], r.get("source") or "") for r in rows}
+    return {sid: o[0] for sid, o in scenario_origins(store.load_manifest(), pairs).items()}
 
 
 def _write_style_filters(out_dir: Path, train: Sequence[Mapping[str, Any]], seed: int) -> None:

@@ -1,23 +1,31 @@
-"""Train/val/test splits by scenario, and a report of their size and style balance.
+"""Train/val/test splits by map (default) or by scenario, and a report of their balance.
 
 Design: a scenario's instances are strongly correlated (same road, same traffic, consecutive
 steps, all five styles from the same states), so whole scenarios go to one split; otherwise the
-test set would measure memorisation. The assignment is a seeded permutation of the sorted unique
-scenario ids cut at the ratio boundaries, so it depends only on the set of ids and the seed, not
-on the order in which rows are read.
+test set would measure memorisation. Scenarios of one map (``scenarios.origin.map_id``:
+``DEU_Flensburg-1`` for ``DEU_Flensburg-1_3_T-1``) share their roads, so by default whole maps
+go to one split and no map is in two (a test on a seen road measures the road, not the model);
+synthetic scenarios are their own maps. The assignment is a seeded permutation of the sorted
+unique groups (maps or scenario ids) cut at the ratio boundaries, so it depends only on the set
+of ids and the seed, not on the order in which rows are read; the ratios are shares of groups,
+and the report gives what they hold in samples.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from stylevla.scenarios.origin import map_id
 from stylevla.styles import STYLES
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
+#: What a split keeps together: every scenario of a map (default), or each scenario.
+SPLIT_BY: tuple[str, ...] = ("map", "scenario")
 #: Order in which splits are filled when there are fewer scenarios than splits: training needs
 #: data first, and the test split is what evaluation reads.
 _SMALL_PRIORITY: tuple[int, ...] = (0, 2, 1)
@@ -66,35 +74,109 @@ def split_sizes(n: int, ratios: Sequence[float] = (0.8, 0.1, 0.1)) -> tuple[int,
     return tuple(sizes)  # type: ignore[return-value]
 
 
+def split_by_group(
+    groups: Mapping[str, str], ratios: Sequence[float] = (0.8, 0.1, 0.1), seed: int = 0
+) -> dict[str, str]:
+    """Map each key of ``groups`` (a scenario id) to ``"train"``, ``"val"`` or ``"test"``,
+    whole groups at a time: the sorted unique groups are permuted with
+    ``numpy.random.default_rng(seed)`` and cut into ``split_sizes(n_groups, ratios)`` pieces.
+    So no group is in two splits and every split with a positive ratio is non-empty when there
+    are at least 3 groups (fewer: see ``split_sizes``). The result is ordered by key."""
+    names = sorted(set(groups.values()))
+    sizes = split_sizes(len(names), ratios)
+    order = np.random.default_rng(seed).permutation(len(names))
+    labels = [name for name, size in zip(SPLITS, sizes, strict=True) for _ in range(size)]
+    of_group = {names[int(j)]: labels[k] for k, j in enumerate(order)}
+    return {key: of_group[groups[key]] for key in sorted(groups)}
+
+
 def split_by_scenario(
     scenario_ids: Iterable[str], ratios: Sequence[float] = (0.8, 0.1, 0.1), seed: int = 0
 ) -> dict[str, str]:
-    """Map each unique scenario id to ``"train"``, ``"val"`` or ``"test"``.
+    """Map each unique scenario id to ``"train"``, ``"val"`` or ``"test"`` (each scenario its own
+    group of ``split_by_group``)."""
+    return split_by_group({sid: sid for sid in scenario_ids}, ratios, seed)
 
-    The sorted unique ids are permuted with ``numpy.random.default_rng(seed)`` and cut into
-    ``split_sizes(len(ids), ratios)`` pieces, so no scenario is in two splits and every split
-    with a positive ratio is non-empty when there are at least 3 scenarios (fewer: see
-    ``split_sizes``). The result is ordered by scenario id.
-    """
-    ids = sorted(set(scenario_ids))
-    sizes = split_sizes(len(ids), ratios)
-    order = np.random.default_rng(seed).permutation(len(ids))
-    labels = [name for name, size in zip(SPLITS, sizes, strict=True) for _ in range(size)]
-    assignment = {ids[int(j)]: labels[k] for k, j in enumerate(order)}
-    return {sid: assignment[sid] for sid in ids}
+
+def split_by_map(
+    scenario_ids: Iterable[str],
+    ratios: Sequence[float] = (0.8, 0.1, 0.1),
+    seed: int = 0,
+    synthetic: Iterable[str] = (),
+) -> dict[str, str]:
+    """Map each unique scenario id to a split, every scenario of a map
+    (``scenarios.origin.map_id``) to the same one; the ids in ``synthetic`` are maps of their
+    own. The ratios are shares of maps."""
+    own = set(synthetic)
+    return split_by_group(
+        {sid: map_id(sid, synthetic=sid in own) for sid in scenario_ids}, ratios, seed
+    )
+
+
+def split_scenarios(
+    scenario_ids: Iterable[str],
+    by: str = "map",
+    ratios: Sequence[float] = (0.8, 0.1, 0.1),
+    seed: int = 0,
+    synthetic: Iterable[str] = (),
+) -> dict[str, str]:
+    """``split_by_map`` or ``split_by_scenario`` by ``by`` (one of ``SPLIT_BY``)."""
+    if by == "map":
+        return split_by_map(scenario_ids, ratios, seed, synthetic)
+    if by == "scenario":
+        return split_by_scenario(scenario_ids, ratios, seed)
+    raise ValueError(f"split_by must be one of {', '.join(SPLIT_BY)}, got {by!r}")
+
+
+def source_report(
+    rows: Iterable[Mapping[str, Any]],
+    assignment: Mapping[str, str],
+    source_of: Mapping[str, str],
+    synthetic: Iterable[str] = (),
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """Per traffic source (``source_of``: scenario id -> source) and split: samples, scenarios,
+    maps, and the split's share of the source's samples — how evenly each source is spread."""
+    own = set(synthetic)
+    samples: dict[str, Counter] = {}
+    scenarios: dict[str, dict[str, set[str]]] = {}
+    maps: dict[str, dict[str, set[str]]] = {}
+    for row in rows:
+        sid = row["scenario_id"]
+        src, split = source_of.get(sid, "unknown"), assignment[sid]
+        samples.setdefault(src, Counter())[split] += 1
+        scenarios.setdefault(src, {}).setdefault(split, set()).add(sid)
+        maps.setdefault(src, {}).setdefault(split, set()).add(map_id(sid, sid in own))
+    report: dict[str, dict[str, dict[str, Any]]] = {}
+    for src in sorted(samples, key=lambda k: (-sum(samples[k].values()), k)):
+        total = sum(samples[src].values())
+        report[src] = {
+            split: {
+                "samples": samples[src][split],
+                "scenarios": len(scenarios[src].get(split, ())),
+                "maps": len(maps[src].get(split, ())),
+                "share": round(samples[src][split] / total, 4) if total else 0.0,
+            }
+            for split in SPLITS
+        }
+    return report
 
 
 def split_report(
-    rows: Iterable[Mapping[str, Any]], assignment: Mapping[str, str]
+    rows: Iterable[Mapping[str, Any]],
+    assignment: Mapping[str, str],
+    synthetic: Iterable[str] = (),
 ) -> dict[str, dict[str, Any]]:
-    """Per split (and ``"all"``): number of samples and scenarios, and per style the count and
-    its share of the split's samples (0 for an empty split), for every style in ``STYLES``.
+    """Per split (and ``"all"``): number of samples, scenarios and maps (``synthetic`` ids are
+    maps of their own), and per style the count and its share of the split's samples (0 for an
+    empty split), for every style in ``STYLES``.
 
     ``rows`` need ``scenario_id`` and ``style``; a row whose scenario is not in ``assignment`` is
     a ``ValueError`` (it would silently be missing from every split).
     """
     counts = {name: dict.fromkeys(STYLES, 0) for name in (*SPLITS, "all")}
     scenarios: dict[str, set[str]] = {name: set() for name in (*SPLITS, "all")}
+    maps: dict[str, set[str]] = {name: set() for name in (*SPLITS, "all")}
+    own = set(synthetic)
     for row in rows:
         sid, style = row["scenario_id"], row["style"]
         if sid not in assignment:
@@ -102,12 +184,14 @@ def split_report(
         for name in (assignment[sid], "all"):
             counts[name][style] = counts[name].get(style, 0) + 1
             scenarios[name].add(sid)
+            maps[name].add(map_id(sid, sid in own))
     report: dict[str, dict[str, Any]] = {}
     for name, per_style in counts.items():
         total = sum(per_style.values())
         report[name] = {
             "samples": total,
             "scenarios": len(scenarios[name]),
+            "maps": len(maps[name]),
             "styles": {
                 s: {"count": c, "share": round(c / total, 4) if total else 0.0}
                 for s, c in per_style.items()
