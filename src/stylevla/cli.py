@@ -518,6 +518,29 @@ def review(data_dir: Path, scenario_id: str) -> None:
     help="Give val and test samples style-command paraphrases that training never uses "
     "(same splits and samples as without it: for measuring generalisation to new wording).",
 )
+@click.option(
+    "--ambiguous",
+    type=click.Choice(["drop-train", "keep", "drop-all"]),
+    default="drop-train",
+    show_default=True,
+    help="Drop ambiguous samples (every style's future from the state within --ambiguity-tol "
+    "of the requested style's: the command changes nothing) from train, from no split, or "
+    "from every split.",
+)
+@click.option(
+    "--counterfactual/--no-counterfactual",
+    default=True,
+    show_default=True,
+    help="Add counterfactual train samples: each kept train state again with every other "
+    "style's command whose future differs by --ambiguity-tol or more, that style's future as "
+    "the answer (meta.counterfactual = true).",
+)
+@click.option(
+    "--ambiguity-tol",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=None,
+    help="ADE in metres below which two styles' futures count as the same (default 0.3).",
+)
 def export(
     data_dir: Path,
     out: Path,
@@ -528,10 +551,15 @@ def export(
     include_all,
     template_path,
     held_out_commands,
+    ambiguous,
+    counterfactual,
+    ambiguity_tol,
 ) -> None:
     """Export instruction data (LLaVA JSON, HF datasets Parquet, LLaMA-Factory/ms-swift layout)."""
+    from stylevla.dataset.ambiguity import AMBIGUITY_ADE_M
     from stylevla.export.llava import export_dataset
     from stylevla.export.prompts import DEFAULT_TEMPLATE, load_template
+    from stylevla.export.splits import SPLITS
     from stylevla.render.review import load_rejects
 
     try:
@@ -555,6 +583,9 @@ def export(
             rejects=load_rejects(data_dir),
             template=load_template(template_path) if template_path else DEFAULT_TEMPLATE,
             held_out_eval=held_out_commands,
+            drop_ambiguous={"drop-train": ("train",), "keep": (), "drop-all": SPLITS}[ambiguous],
+            counterfactual=counterfactual,
+            ambiguity_tol=AMBIGUITY_ADE_M if ambiguity_tol is None else ambiguity_tol,
         )
     except ValueError as exc:
         _fail(exc)
@@ -566,6 +597,11 @@ def export(
     console.print(
         f"exported {c['exported']} of {c['instances']} instances ({c['not_kept']} not kept by the filter, "
         f"{c['rejected']} rejected in review, {c['no_image']} without a {view} frame) to {out}"
+    )
+    amb = c["ambiguous"]
+    console.print(
+        f"ambiguous samples dropped: {amb['train']} train, {amb['val']} val, {amb['test']} test; "
+        f"counterfactual train samples added: {c['counterfactual']['train']}"
     )
     table = Table(title=f"{view.upper()} export: samples per split and style")
     for col in ("split", "samples", "scenarios", *STYLES):

@@ -171,7 +171,7 @@ def test_route_to_goal_exists_and_goal_lies_ahead(
 def test_ego_initial_state(loaded: list[Loaded]) -> None:
     for _, _, problem in loaded:
         state = problem.initial_state
-        assert 5.0 <= state.velocity <= 15.0
+        assert 1.0 <= state.velocity <= 15.0  # slow starts: 1-5 m/s
         assert state.acceleration == state.yaw_rate == state.slip_angle == 0.0
 
 

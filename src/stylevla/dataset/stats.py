@@ -9,6 +9,10 @@ Table II per style (means over instances): samples (count, % of the view's total
 velocity (mean of the ``future`` v column), RMS acceleration (RMS of the ``future`` a column),
 RMS jerk (``features`` j_rms) and path length (along the ``future`` x, y from the ego origin).
 
+Views: all instances, the conformance-kept ones (S > threshold, the paper's filter) and the
+unambiguous kept ones — kept and not ambiguous (``dataset.ambiguity``: every other style's choice
+within 0.3 m ADE of this one's), which is what ``stylevla export`` trains on by default.
+
 Separability, per unordered style pair (A, B): over all states where both choices are known,
 i.e. instances of style A (their ``style_gap[B]``) and of style B (their ``style_gap[A]``), the
 share where both styles chose the same trajectory (gap < ``SAME_CHOICE_TOL``) and the mean ADE.
@@ -28,6 +32,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
+from stylevla.dataset.ambiguity import AMBIGUITY_ADE_M, ambiguous_mask
 from stylevla.dataset.instance import FEATURE_NAMES, STATE_COLUMNS
 from stylevla.dataset.store import DatasetStore
 from stylevla.styles import STYLES
@@ -165,7 +170,9 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
 
     Keys: ``n_instances``, ``n_shards``, ``n_scenarios``, ``filtered`` (whether conformance is
     filled), ``n_kept`` (None if not filtered), ``threshold`` (from filter.json, or None),
-    ``table`` = {"all": {style: row}, "kept": {style: row} | None}, ``kept_pct`` = {style: %}
+    ``n_ambiguous`` (all instances), ``n_unambiguous_kept`` (None if not filtered),
+    ``ambiguity_tol``, ``table`` = {"all": {style: row}, "kept": {style: row} | None,
+    "unambiguous": {style: row} | None}, ``kept_pct`` = {style: %}
     (None if not filtered), ``separability`` = {"all": [...], "kept": [...] | None},
     ``episodes`` (None if the manifest lists no scenarios) and ``n_failures``.
     A row is ``{samples, pct, avg_velocity, rms_accel, rms_jerk, path_length}``.
@@ -191,6 +198,11 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
         for g in gaps.values():
             g[~valid] = np.nan
 
+    matrix = np.full((n, len(gaps)), np.nan)
+    for j, (name, g) in enumerate(gaps.items()):
+        matrix[:, j] = np.where(styles == name, np.nan, g)  # a style's gap to itself is no gap
+    ambiguous = ambiguous_mask(matrix, AMBIGUITY_ADE_M) if n else np.zeros(0, dtype=bool)
+
     threshold = None
     if store.filter_path.exists():
         from stylevla.dataset.conformance import load_filters
@@ -215,9 +227,13 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
         "filtered": bool(filtered),
         "n_kept": int(kept.sum()) if filtered else None,
         "threshold": threshold,
+        "n_ambiguous": int(ambiguous.sum()),
+        "n_unambiguous_kept": int((kept & ~ambiguous).sum()) if filtered else None,
+        "ambiguity_tol": AMBIGUITY_ADE_M,
         "table": {
             "all": _table_rows(styles, metrics, everything),
             "kept": _table_rows(styles, metrics, kept) if filtered else None,
+            "unambiguous": _table_rows(styles, metrics, kept & ~ambiguous) if filtered else None,
         },
         "kept_pct": kept_pct,
         "separability": {
@@ -293,6 +309,30 @@ def format_stats(stats: dict[str, Any]) -> list[Table | Text]:
                 cells.append(_pair(krow[key] if filtered else _MISSING, row[key], digits))
             t.add_row(*cells)
         out.append(t)
+        unamb = stats["table"].get("unambiguous")
+        if unamb is not None:
+            u = Table(
+                title=f"Table II: unambiguous kept instances ({stats['n_unambiguous_kept']}; "
+                f"some other style's choice ≥ {stats['ambiguity_tol']:g} m ADE away)"
+            )
+            u.add_column("Style")
+            u.add_column("Samples (%)", justify="right")
+            for key in TABLE_METRICS:
+                name, unit, _ = _METRIC_HEAD[key]
+                u.add_column(f"{name} ({unit})", justify="right")
+            for s, row in unamb.items():
+                u.add_row(
+                    s.capitalize(),
+                    f"{row['samples']} ({row['pct']:.1f}%)",
+                    *(_f(row[key], _METRIC_HEAD[key][2]) for key in TABLE_METRICS),
+                )
+            out.append(u)
+        out.append(
+            Text(
+                f"ambiguous (every style's choice within {stats['ambiguity_tol']:g} m ADE): "
+                f"{stats['n_ambiguous']} of {n} instances ({100.0 * stats['n_ambiguous'] / n:.1f}%)"
+            )
+        )
 
         sep = Table(title="Style separability (all instances)")
         sep.add_column("Styles")

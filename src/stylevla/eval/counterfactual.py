@@ -15,10 +15,11 @@ command scores well factually and zero on command response (``command_response``
   pick is spread over scenarios, independent of file order and stable across reruns.
 - **The wording**: the command is drawn from style j's paraphrase pool of the same kind as the
   factual command's (training pool, or the held-out pool of ``export --held-out-commands``), with
-  ``prompts.command_rng(seed, query_id)`` — seeded like the export's own choice, so a rerun asks
-  byte-identical prompts. The factual command must occur exactly once in the prompt; it is
+  ``prompts.counterfactual_command`` (seeded with the query id) — the export's counterfactual
+  training samples use the same function, so a rerun asks byte-identical prompts. The factual command must occur exactly once in the prompt; it is
   replaced there and nowhere else, whatever the template's wording.
-- **Ids**: ``query_id(sample_id, style)`` = ``{sample_id}@{style}``; the factual query keeps the
+- **Ids**: ``query_id(sample_id, style)`` = ``{sample_id}@{style}`` (``export.prompts``, shared
+  with the export's counterfactual training samples); the factual query keeps the
   sample id. Both go into the same resumable ``predictions.jsonl`` (``eval.run``), so a killed run
   re-asks nothing it has answered; ``eval.evaluate`` recomputes the expected query set from the
   run's recorded mode, limit and seed and counts a missing line as a failure.
@@ -36,23 +37,26 @@ from typing import Any
 
 import numpy as np
 
+from stylevla.dataset.ambiguity import AMBIGUITY_ADE_M
 from stylevla.eval.samples import EvalSample
 from stylevla.export.answer import format_states
-from stylevla.export.prompts import HELD_OUT_COMMANDS, command_rng, style_command
+from stylevla.export.prompts import (
+    HELD_OUT_COMMANDS,
+    QUERY_SEP,
+    counterfactual_command,
+    with_command,
+)
+from stylevla.export.prompts import counterfactual_id as query_id
 from stylevla.styles import STYLES
+
+__all__ = ["QUERY_SEP", "query_id", "with_command"]
 
 #: Which states get counterfactual queries (``--counterfactual``).
 MODES: tuple[str, ...] = ("none", "distinct", "all")
 DEFAULT_MODE = "distinct"
-#: A state is "distinct" when two styles' futures from it differ by at least this ADE (m).
-DISTINCT_ADE_M = 0.3
-#: Separates a sample id from the requested style in a counterfactual query id.
-QUERY_SEP = "@"
-
-
-def query_id(sample_id: str, style: str) -> str:
-    """The id of the query of ``sample_id``'s state with ``style``'s command."""
-    return f"{sample_id}{QUERY_SEP}{style}"
+#: A state is "distinct" when two styles' futures from it differ by at least this ADE (m): the
+#: dataset's ambiguity tolerance (``dataset.ambiguity``), one number for both.
+DISTINCT_ADE_M = AMBIGUITY_ADE_M
 
 
 def split_query_id(qid: str) -> tuple[str, str | None]:
@@ -111,16 +115,6 @@ def _pool_of(command: str, style: str) -> bool:
     return command in HELD_OUT_COMMANDS.get(style, ())
 
 
-def with_command(prompt: str, old: str, new: str) -> str:
-    """``prompt`` with its one occurrence of the command ``old`` replaced by ``new``."""
-    if not old:
-        raise ValueError("the sample's meta has no command to replace")
-    count = prompt.count(old)
-    if count != 1:
-        raise ValueError(f"the command occurs {count} times in the prompt, not once")
-    return prompt.replace(old, new)
-
-
 def counterfactual_sample(sample: EvalSample, style: str, seed: int = 0) -> EvalSample:
     """``sample``'s state asked with ``style``'s command (see the module docstring)."""
     meta = sample.meta
@@ -131,7 +125,7 @@ def counterfactual_sample(sample: EvalSample, style: str, seed: int = 0) -> Eval
     qid = query_id(sample.id, style)
     old = str(meta.get("command") or "")
     held_out = _pool_of(old, own)  # any other wording (seen pool or custom): the seen pool
-    new = style_command(style, command_rng(seed, qid), held_out=held_out)
+    new = counterfactual_command(style, sample.id, seed, held_out=held_out)
     new_meta = dict(meta)
     new_meta.update(
         style=style,

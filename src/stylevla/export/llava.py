@@ -12,6 +12,19 @@ Design:
   ``answer.format_answer`` of the future truncated to the horizon;
 - splits are by scenario (``splits.split_by_scenario``); the style command of an instance comes
   from ``prompts.command_rng(seed, instance_id)``, so it does not depend on what else is exported;
+- ambiguous samples (``dataset.ambiguity``: the style's future within ``ambiguity_tol`` m ADE of
+  every other style's from the same state, so the command changes nothing) are dropped from the
+  splits in ``drop_ambiguous`` (``stylevla export``'s default: train only; the evaluation keeps
+  every state and makes its own "distinct" choice). Splits are assigned before this filter, so
+  they are the same with and without it;
+- counterfactual training samples (``counterfactual``, on in ``stylevla export`` by default;
+  train split only): for every kept train
+  sample, each other style whose future from that state differs by ``ambiguity_tol`` or more
+  gives one more sample: the same image, history, agents and goal, that style's command
+  (``prompts.counterfactual_command``, the evaluation's own choice, id ``{instance_id}@{style}``)
+  and that style's future as the answer; ``meta.counterfactual`` is true, ``meta.state_style``
+  names the style whose rollout produced the state. val and test stay factual: the evaluation
+  asks its own counterfactual queries there;
 - deterministic: samples are sorted by instance id and nothing time- or machine-dependent is
   written, so the same inputs and seed give byte-identical JSON and Parquet files;
 - every file is written atomically; images are hard-linked from ``DATA_DIR/renders`` where the
@@ -35,6 +48,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from stylevla.dataset.ambiguity import AMBIGUITY_ADE_M, future_ade, is_ambiguous
 from stylevla.dataset.instance import FUTURE_DT
 from stylevla.dataset.store import DatasetStore, atomic_path, atomic_write_json
 from stylevla.export.answer import format_answer, truncate_future
@@ -43,11 +57,15 @@ from stylevla.export.prompts import (
     PromptTemplate,
     bev_prompt,
     command_rng,
+    counterfactual_command,
+    counterfactual_id,
     fpv_prompt,
     human_turn,
     style_command,
+    with_command,
 )
 from stylevla.export.splits import SPLITS, check_ratios, split_by_scenario, split_report
+from stylevla.styles import STYLES
 
 VIEWS: tuple[str, ...] = ("bev", "fpv")
 IMAGES_DIR = "images"
@@ -216,7 +234,46 @@ def _sample(
         "scenario_id": row["scenario_id"],
         "command": command,
         "eval": _eval_context(row, horizon),
+        "gaps": _gaps(row, horizon),
     }
+
+
+def _gaps(row: Mapping[str, Any], horizon: float) -> dict[str, float]:
+    """ADE from this style's future to every other style's, both cut to ``horizon``."""
+    own = truncate_future(row["future"], horizon)
+    return {
+        k: future_ade(own, truncate_future(v, horizon))
+        for k, v in (row.get("style_futures") or {}).items()
+        if v is not None and k != row["style"]
+    }
+
+
+def _counterfactuals(
+    s: Mapping[str, Any], row: Mapping[str, Any], horizon: float, seed: int, tol: float
+) -> list[dict[str, Any]]:
+    """Sample ``s``'s state asked with each other style's command whose future differs by
+    ``tol`` or more (``STYLES`` order), that style's future as the answer."""
+    out = []
+    for style in STYLES:
+        gap = s["gaps"].get(style)
+        if gap is None or not math.isfinite(gap) or gap < tol:
+            continue
+        command = counterfactual_command(style, s["id"], seed)
+        prompt = with_command(s["prompt"], s["command"], command)
+        answer = format_answer(truncate_future(row["style_futures"][style], horizon))
+        out.append(
+            {
+                **s,
+                "id": counterfactual_id(s["id"], style),
+                "prompt": prompt,
+                "human": human_turn(prompt),
+                "answer": answer,
+                "style": style,
+                "command": command,
+                "counterfactual": {"state_style": s["style"], "factual_id": s["id"]},
+            }
+        )
+    return out
 
 
 def _states(rows: Sequence[Sequence[float]] | None, horizon: float) -> list[list[float]] | None:
@@ -254,10 +311,13 @@ def _llava_record(s: Mapping[str, Any], view: str, horizon: float) -> dict[str, 
         "meta": {
             "style": s["style"],
             "scenario_id": s["scenario_id"],
-            "instance_id": s["id"],
+            "instance_id": (s.get("counterfactual") or {}).get("factual_id", s["id"]),
             "view": view,
             "horizon": horizon,
             "command": s["command"],
+            "counterfactual": bool(s.get("counterfactual")),
+            # every record has the same keys (datasets infers one schema for all splits)
+            **(s.get("counterfactual") or {"state_style": s["style"], "factual_id": None}),
             **s["eval"],
         },
     }
@@ -407,6 +467,9 @@ def export_dataset(
     *,
     template: PromptTemplate = DEFAULT_TEMPLATE,
     held_out_eval: bool = False,
+    drop_ambiguous: Sequence[str] = (),
+    counterfactual: bool = False,
+    ambiguity_tol: float = AMBIGUITY_ADE_M,
 ) -> dict[str, Any]:
     """Export ``DATA_DIR``'s instances to ``out_dir`` (layout in the module docstring).
 
@@ -418,9 +481,17 @@ def export_dataset(
     (the review reject list, ``stylevla.render.review.load_rejects``). The future is truncated to
     ``horizon``; instances planned for a shorter horizon are an error. ``template`` words the
     prompts; ``held_out_eval`` gives the val and test samples paraphrases from
-    ``HELD_OUT_COMMANDS`` (train never gets them). Raises ``ValueError`` with a readable message
+    ``HELD_OUT_COMMANDS`` (train never gets them). ``drop_ambiguous`` names the splits whose
+    ambiguous samples are dropped and ``counterfactual`` adds counterfactual train samples, both
+    with ``ambiguity_tol`` (module docstring); both are off here (this function's callers opt in)
+    and on in the CLI's defaults. Raises ``ValueError`` with a readable message
     for bad options or when nothing is left to export.
     """
+    unknown = sorted(set(drop_ambiguous) - set(SPLITS))
+    if unknown:
+        raise ValueError(f"drop_ambiguous: unknown split(s) {unknown}; choose from {SPLITS}")
+    if not (math.isfinite(ambiguity_tol) and ambiguity_tol > 0):
+        raise ValueError(f"ambiguity_tol must be a positive number of metres, got {ambiguity_tol}")
     if view not in VIEWS:
         raise ValueError(f"view must be one of {', '.join(VIEWS)}, got {view!r}")
     horizon = _check_horizon(horizon)
@@ -447,18 +518,55 @@ def export_dataset(
         _sample(row, view, horizon, seed, assignment[row["scenario_id"]], template, held_out_eval)
         for row in sel_rows
     ]
+    ambiguous = {
+        s["id"]
+        for s in samples
+        if s["split"] in drop_ambiguous and is_ambiguous(s["gaps"], ambiguity_tol)
+    }
+    sources = [
+        src for s, (_, src) in zip(samples, selected, strict=True) if s["id"] not in ambiguous
+    ]
+    kept_rows = [row for s, row in zip(samples, sel_rows, strict=True) if s["id"] not in ambiguous]
+    samples = [s for s in samples if s["id"] not in ambiguous]
+    if not samples:
+        raise ValueError(
+            f"nothing to export from {data_dir}: all {len(ambiguous)} selected samples are "
+            f"ambiguous (every style's future within {ambiguity_tol:g} m ADE); export with "
+            f"drop_ambiguous=() (--ambiguous keep) to keep them"
+        )
+    extra: list[dict[str, Any]] = []
+    if counterfactual:
+        for s, row in zip(samples, kept_rows, strict=True):
+            if s["split"] == "train":
+                extra.extend(_counterfactuals(s, row, horizon, seed, ambiguity_tol))
     by_split = {split: [s for s in samples if s["split"] == split] for split in SPLITS}
+    if extra:
+        by_split["train"] = sorted(by_split["train"] + extra, key=lambda s: s["id"])
 
-    _write_images(out_dir, samples, [src for _, src in selected])
+    _write_images(out_dir, samples, sources)
     for split in SPLITS:
         atomic_write_json(
             llava_path(out_dir, split), [_llava_record(s, view, horizon) for s in by_split[split]]
         )
         _write_hf_split(hf_path(out_dir, split), out_dir, by_split[split])
     _write_llamafactory(out_dir, view, by_split)
-    _write_style_filters(out_dir, by_split["train"], seed)
+    _write_style_filters(
+        out_dir, [s for s in by_split["train"] if not s.get("counterfactual")], seed
+    )
 
+    counts["ambiguous"] = {
+        split: sum(
+            1
+            for r in sel_rows
+            if r["instance_id"] in ambiguous and assignment[r["scenario_id"]] == split
+        )
+        for split in SPLITS
+    }
     counts["exported"] = len(samples)
+    counts["counterfactual"] = {
+        "train": len(extra),
+        "by_style": {st: sum(1 for s in extra if s["style"] == st) for st in STYLES},
+    }
     counts.update({split: len(by_split[split]) for split in SPLITS})
     summary: dict[str, Any] = {
         "settings": {
@@ -470,9 +578,12 @@ def export_dataset(
             "include_all": bool(include_all),
             "n_rejects": len(rejects),
             "held_out_eval": bool(held_out_eval),
+            "drop_ambiguous": [sp for sp in SPLITS if sp in drop_ambiguous],
+            "counterfactual": bool(counterfactual),
+            "ambiguity_tol": float(ambiguity_tol),
         },
         "counts": counts,
-        "split_report": split_report(sel_rows, assignment),
+        "split_report": split_report(kept_rows, assignment),
         "scenarios": {
             split: sorted(sid for sid, name in assignment.items() if name == split)
             for split in SPLITS

@@ -12,7 +12,9 @@ Design (paper Sec. II-B, II-C-2):
 - style commands: ``STYLE_COMMANDS`` (several paraphrases per style, used in training exports)
   and ``HELD_OUT_COMMANDS`` (never used for training, for evaluating unseen paraphrases); each
   names its own style and no other. The per-instance choice is seeded from (seed, instance_id)
-  by ``command_rng``, so a command never changes between exports.
+  by ``command_rng``, so a command never changes between exports; a counterfactual one (another
+  style's command on the same state, ``counterfactual_command``) from the counterfactual id
+  ``{instance_id}@{style}``, for training samples and evaluation queries alike.
 """
 
 from __future__ import annotations
@@ -149,6 +151,33 @@ def style_command(style: str, rng: np.random.Generator, held_out: bool = False) 
         raise ValueError(f"unknown style {style!r}; choose from {', '.join(STYLES)}")
     options = table[style]
     return options[int(rng.integers(len(options)))]
+
+
+# --------------------------------------------------------------------------- counterfactuals
+#: Separates a sample id from the requested style in a counterfactual sample's or query's id.
+QUERY_SEP = "@"
+
+
+def counterfactual_id(sample_id: str, style: str) -> str:
+    """The id of ``sample_id``'s state asked with ``style``'s command: ``{sample_id}@{style}``
+    (training samples of the export and evaluation queries alike)."""
+    return f"{sample_id}{QUERY_SEP}{style}"
+
+
+def counterfactual_command(style: str, sample_id: str, seed: int, held_out: bool = False) -> str:
+    """``style``'s command for ``sample_id``'s state asked counterfactually: seeded with the
+    counterfactual id, so the export and the evaluation word the same query the same way."""
+    return style_command(style, command_rng(seed, counterfactual_id(sample_id, style)), held_out)
+
+
+def with_command(prompt: str, old: str, new: str) -> str:
+    """``prompt`` with its one occurrence of the command ``old`` replaced by ``new``."""
+    if not old:
+        raise ValueError("the sample's meta has no command to replace")
+    count = prompt.count(old)
+    if count != 1:
+        raise ValueError(f"the command occurs {count} times in the prompt, not once")
+    return prompt.replace(old, new)
 
 
 # --------------------------------------------------------------------------- template

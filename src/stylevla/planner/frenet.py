@@ -8,7 +8,11 @@ Design, per planning step:
    the rear axle always projects) cropped around the ego, sample end states over
    end times (1.1 s … H), target velocities and lateral offsets d ∈ [−3, 3] m (plus the current d
    and v), and let frenetix generate them and run its feasibility checks (acceleration, curvature,
-   curvature rate, yaw rate) and its cost terms, each with weight 1.
+   curvature rate, yaw rate) and its cost terms, each with weight 1. frenetix checks no lateral
+   acceleration, so candidates whose |v·dψ/dt| exceeds ``VehicleParams.a_lat_max`` anywhere on
+   the horizon are dropped here, for every style alike (a turn is driven slowly by everyone).
+   The velocity-offset term aims at the map's speed limit along the route where the map has
+   one (``scenarios.speed_limits``), else at the episode's desired speed.
 3. Add our occlusion terms (phantom risk, visibility seeking), giving one cost matrix C (N × terms)
    for the shared sample pool; every style's cost is ``C @ w_style`` (numpy, all styles at once).
 4. For each style, check candidates in its cost order for collisions (obstacle occupancies over the
@@ -31,6 +35,7 @@ from stylevla.constants import EGO_LENGTH, EGO_WIDTH
 from stylevla.kinematics import wrap_angle
 from stylevla.planner.collision import CollisionWorld
 from stylevla.scenarios.load import REF_SPACING, STEP_DT, EgoState, Episode, extend_polyline
+from stylevla.scenarios.speed_limits import route_speed_limits
 from stylevla.styles import STYLE_COST_TERMS, STYLES, TABLE_I
 
 #: Straight extension of the reference path behind its start [m]. commonroad-route-planner starts
@@ -63,6 +68,10 @@ class VehicleParams:
     delta_max: float = 1.066
     v_delta_max: float = 0.4
     v_max: float = 50.8
+    #: Lateral-acceleration limit [m/s²], style-independent. Not a vehicle-model parameter (the
+    #: friction limit a_max = 11.5 m/s² allows 90° turns at 14 m/s); 4 m/s² is twice the
+    #: generator's comfortable curve limit and covers the bulk of human driving (docs/dataset.md).
+    a_lat_max: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -184,6 +193,7 @@ class FrenetStylePlanner:
         ref = extend_polyline(episode.reference_path, 0.0, REF_SPACING, behind=REF_BEHIND_M)
         self._ref = ref
         self._ref_s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref, axis=0).T))])
+        self._speed_limits = route_speed_limits(episode.scenario.lanelet_network, ref)
         self._road = None
         self.sensor = None
         if self.config.occlusion:
@@ -219,13 +229,35 @@ class FrenetStylePlanner:
         c, s = math.cos(state.heading), math.sin(state.heading)
         return state.x + c * x - s * y, state.y + s * x + c * y
 
+    def desired_speed(self, state: EgoState, ref_index: int | None = None) -> float:
+        """The velocity-offset term's target from ``state``: the lowest map speed limit on the
+        route from the ego to ``max(v, 5) · H`` ahead (capping a goal velocity interval's centre
+        when the goal has one), else ``episode.desired_speed`` (maps without limits)."""
+        if ref_index is None:
+            ref_index = self._crop_reference(state)[1]
+        s0 = self._ref_s[ref_index]
+        ahead = (self._ref_s >= s0) & (
+            self._ref_s <= s0 + max(state.v, 5.0) * self.config.horizon_s
+        )
+        window = self._speed_limits[ahead]
+        window = window[np.isfinite(window)]
+        if not len(window):
+            return float(self.episode.desired_speed)
+        limit = float(window.min())
+        velocity = self.episode.goal.velocity
+        if velocity is not None and math.isfinite(velocity[1]):
+            return min(float(self.episode.desired_speed), limit)
+        return limit
+
     # ---------------------------------------------------------------- sampling
-    def _sampling_matrix(self, x_lon: np.ndarray, x_lat: np.ndarray, state: EgoState) -> np.ndarray:
+    def _sampling_matrix(
+        self, x_lon: np.ndarray, x_lat: np.ndarray, state: EgoState, v_des: float
+    ) -> np.ndarray:
         cfg, veh = self.config, self.config.vehicle
         n_t, n_v, n_d = cfg.grid_sizes()
         horizon = cfg.horizon_s
         v0 = float(x_lon[1])
-        v_limit = max(self.episode.desired_speed, state.v) + 2.0
+        v_limit = max(v_des, state.v) + 2.0
         v_lo = max(0.001, v0 - veh.a_max * horizon)
         v_hi = max(min(v0 + veh.a_max / 6.0 * horizon, v_limit, veh.v_max), v_lo + 0.5)
         t1 = np.union1d(np.round(np.linspace(cfg.t_min, horizon, n_t), 6), [horizon])
@@ -251,7 +283,9 @@ class FrenetStylePlanner:
         ]
         return np.asarray(rows, dtype=np.float64)
 
-    def _set_step_functions(self, cosys, local_obstacles: np.ndarray, low_velocity: bool) -> None:
+    def _set_step_functions(
+        self, cosys, local_obstacles: np.ndarray, low_velocity: bool, v_des: float
+    ) -> None:
         import frenetix.trajectory_functions as tf
         import frenetix.trajectory_functions.cost_functions as cf
 
@@ -271,7 +305,7 @@ class FrenetStylePlanner:
             cf.CalculateVelocityOffsetCost(
                 "velocity_offset",
                 1.0,
-                float(self.episode.desired_speed),
+                float(v_des),
                 STEP_DT,
                 self.config.t_min,
                 False,
@@ -319,8 +353,11 @@ class FrenetStylePlanner:
             )
             obs_xy = obs_xy[near]
         local_obs = self._to_local(obs_xy, state) if len(obs_xy) else np.zeros((0, 2))
-        self._set_step_functions(cosys, local_obs, low_velocity)
-        matrix = self._sampling_matrix(np.asarray(x_cl.x0_lon), np.asarray(x_cl.x0_lat), state)
+        v_des = self.desired_speed(state, ref_index)
+        self._set_step_functions(cosys, local_obs, low_velocity, v_des)
+        matrix = self._sampling_matrix(
+            np.asarray(x_cl.x0_lon), np.asarray(x_cl.x0_lat), state, v_des
+        )
         self.handler.reset_Trajectories()
         self.handler.generate_trajectories(matrix, low_velocity)
         self.handler.evaluate_all_current_functions(False)
@@ -340,6 +377,11 @@ class FrenetStylePlanner:
             )
         samples = [tr.cartesian for tr in feasible]
         traj = _candidate_arrays(samples, veh.rear_axle_offset)
+        keep = lateral_feasible(traj["v"], traj["heading"], veh.a_lat_max)
+        if not keep.all():
+            feasible = [tr for tr, k in zip(feasible, keep, strict=True) if k]
+            samples = [c for c, k in zip(samples, keep, strict=True) if k]
+            traj = {k: (v if k == "t" else v[keep]) for k, v in traj.items()}
         costs = np.zeros((len(feasible), len(COST_TERMS)))
         columns = [(j, n) for j, n in enumerate(COST_TERMS) if n in _FRENETIX_TERMS]
         for i, tr in enumerate(feasible):
@@ -437,6 +479,28 @@ def _is_motorway(episode: Episode) -> bool:
     if typed:
         return typed <= {"highway", "interstate", "accessRamp", "exitRamp", "mainCarriageWay"}
     return episode.desired_speed >= MOTORWAY_SPEED
+
+
+#: When no candidate keeps the lateral-acceleration limit (the ego starts too fast into a turn),
+#: the candidates within this margin [m/s²] of the smallest peak stay: the ones that brake most.
+LAT_ACC_FALLBACK_MARGIN = 0.5
+
+
+def peak_lateral_acceleration(v: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """Per candidate, max over the horizon of |v·dψ/dt| (= |v²κ|) from 0.1 s states (N, T)."""
+    rate = np.diff(heading, axis=-1) / STEP_DT
+    return np.abs(0.5 * (v[..., 1:] + v[..., :-1]) * rate).max(axis=-1)
+
+
+def lateral_feasible(v: np.ndarray, heading: np.ndarray, limit: float) -> np.ndarray:
+    """Mask of candidates whose peak lateral acceleration is within ``limit``; if none is, those
+    within ``LAT_ACC_FALLBACK_MARGIN`` of the smallest peak (so a state never ends an episode
+    for this check alone)."""
+    peak = peak_lateral_acceleration(v, heading)
+    keep = peak <= limit
+    if not keep.any() and len(peak):
+        keep = peak <= peak.min() + LAT_ACC_FALLBACK_MARGIN
+    return keep
 
 
 def _stack(samples: list, attr: str) -> np.ndarray:

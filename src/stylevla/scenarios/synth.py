@@ -10,7 +10,13 @@ A scenario is built in four steps from one numpy Generator seeded with ``(seed, 
 3. parked cars as static obstacles at the kerb, and pedestrians that cross only in gaps of the
    simulated traffic;
 4. a planning problem: the ego on a lane with a slower vehicle ahead and a goal 80-200 m down a
-   route that commonroad-route-planner finds.
+   route that commonroad-route-planner finds; the road's speed limit as a MAX_SPEED sign.
+
+Situations in which Table I's styles choose differently are drawn per scenario (``_Situation``,
+from its own generator so the map and traffic draws stay as they were): dense traffic (40 % of
+scenarios: 18-30 instead of 8-15 vehicles per km of lane), a slow start (45 %: the ego at
+1-5 m/s, so the styles reach the limit at their own pace) and a braking leader (50 %: the vehicle
+ahead in the ego's lane brakes at 1.5-4 m/s² to 0-5 m/s every 6-12 s, stop and go).
 
 The ego is simulated too, as a hidden IDM vehicle, so the traffic around it behaves as it would
 around a normally driven ego (nobody cuts into its gap, nobody crosses its path just in front of
@@ -28,7 +34,7 @@ import itertools
 import os
 import re
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,6 +51,7 @@ from commonroad.scenario.lanelet import Lanelet, LaneletNetwork, LaneletType, Li
 from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType, StaticObstacle
 from commonroad.scenario.scenario import Location, Scenario, ScenarioID, Tag
 from commonroad.scenario.state import CustomState, ExtendedPMState, InitialState
+from commonroad.scenario.traffic_sign import TrafficSign, TrafficSignElement, TrafficSignIDZamunda
 from commonroad.scenario.trajectory import Trajectory
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
@@ -210,6 +217,11 @@ class _Road:
     crossings: list[_Crossing] = field(default_factory=list)
     intersections: list[Intersection] = field(default_factory=list)
     next_id: int = 1
+    limits: dict[int, float] = field(default_factory=dict)  # lanelet -> speed limit [m/s]
+
+    def limit(self, lid: int) -> float:
+        """The speed limit on lanelet ``lid`` (the road's limit where none is set)."""
+        return self.limits.get(lid, self.speed_limit)
 
 
 class _NetBuilder:
@@ -370,6 +382,36 @@ def _finish_multilane(
     )
 
 
+def _segment_limits(
+    rng: np.random.Generator, road: _Road, fwd: list, bwd: list, choices: list[float]
+) -> None:
+    """In 60 % of roads one or two of the four segments get another speed limit from
+    ``choices`` (a 30 zone, a faster stretch): every change of limit is a change of speed, and
+    the styles change speed at their own pace. The road's limit becomes the highest."""
+    seg = [road.speed_limit] * len(fwd[0])
+    if rng.random() < 0.6:
+        for k in rng.choice(len(seg), int(rng.integers(1, 3)), replace=False):
+            seg[int(k)] = float(rng.choice([c for c in choices if c != road.speed_limit]))
+    nseg = len(seg)
+    for lane in fwd:
+        road.limits.update({lid: seg[j] for j, lid in enumerate(lane)})
+    for lane in bwd:  # in driving order, i.e. from the last segment to the first
+        road.limits.update({lid: seg[nseg - 1 - j] for j, lid in enumerate(lane)})
+    road.speed_limit = max(seg)
+
+
+def _junction_limits(rng: np.random.Generator, road: _Road, arms: list, main: set[int]) -> None:
+    """Arms of the main road at 50 km/h, the others at 30 or 50 km/h (half each); a junction
+    lanelet takes the lower limit of the arms it joins."""
+    arm_limit = [13.89 if i in main or rng.random() < 0.5 else 8.33 for i in range(len(arms))]
+    for arm, lim in zip(arms, arm_limit, strict=True):
+        road.limits.update(dict.fromkeys((arm.in_far, arm.in_near, arm.out_near, arm.out_far), lim))
+    for lid in road.junction:
+        sp = road.lanes[lid]
+        ends = [road.limits[j] for j in (*sp.pred, *sp.succ) if j in road.limits]
+        road.limits[lid] = min(ends) if ends else road.speed_limit
+
+
 def _road_length(vlim: float, duration: float) -> float:
     """Long enough that traffic near the speed limit is still on the road at the end."""
     return 0.85 * vlim * duration + 180.0
@@ -392,6 +434,7 @@ def _build_straight(rng: np.random.Generator, duration: float) -> _Road:
     ltype = LaneletType.URBAN if urban else LaneletType.HIGHWAY
     fwd, bwd, curbs = _multilane(net, ref, th, nf, nb, ltype)
     road = _finish_multilane("straight", net, fwd, bwd, curbs, vlim, urban)
+    _segment_limits(rng, road, fwd, bwd, [8.33, 13.89, 16.67, 19.44])
     if urban and nf + nb <= 3:
         road.crossings = _midblock_crossings(ref, th, nf, nb)
     return road
@@ -423,6 +466,7 @@ def _build_curved(rng: np.random.Generator, duration: float) -> _Road:
     net = _NetBuilder()
     fwd, bwd, curbs = _multilane(net, ref, th, 2, nb, LaneletType.URBAN)
     road = _finish_multilane("curved", net, fwd, bwd, curbs, vlim, True)
+    _segment_limits(rng, road, fwd, bwd, [8.33, 13.89, 16.67])
     road.tags.discard(Tag.PARALLEL_LANES)
     if nb == 1:
         road.crossings = _midblock_crossings(ref, th, 2, nb)
@@ -507,7 +551,7 @@ def _build_junction(
     tags = {Tag.URBAN, Tag.INTERSECTION, Tag.ONCOMING_TRAFFIC, Tag.SIMULATED}
     main_entries = {arms[i].in_far for i in main}
     ego_routes = [k for k, r in enumerate(routes) for _ in range(3 if r[0] in main_entries else 1)]
-    return _Road(
+    road = _Road(
         kind,
         net.lanes,
         routes,
@@ -522,6 +566,8 @@ def _build_junction(
         intersections=[inter],
         next_id=net.next_id,
     )
+    _junction_limits(rng, road, arms, main)
+    return road
 
 
 def _intersection(net: _NetBuilder, arms: list[_Arm], conns: dict, moves: dict) -> Intersection:
@@ -603,7 +649,7 @@ def _build_roundabout(rng: np.random.Generator, duration: float) -> _Road:
     curbs = [
         c for a, ln in zip(arms, lengths, strict=True) for c in _arm_curbs(center, a, r_arm, ln, 15)
     ]
-    return _Road(
+    road = _Road(
         "roundabout",
         net.lanes,
         routes,
@@ -617,6 +663,9 @@ def _build_roundabout(rng: np.random.Generator, duration: float) -> _Road:
         crossings=[_arm_crossing(center, a, r_arm + 8.0) for a in arms],
         next_id=net.next_id,
     )
+    _junction_limits(rng, road, arms, set())
+    road.limits.update(dict.fromkeys(ring.values(), 8.33))
+    return road
 
 
 def _route(lanes: dict[int, _LaneSpec], start: int, goal: int) -> tuple[int, ...]:
@@ -673,8 +722,11 @@ class _Path:
         return xy, th
 
 
-def _make_path(route: tuple[int, ...], lanes: dict[int, _LaneSpec]) -> _Path:
-    """Join the centre lines of a route and resample them evenly."""
+def _make_path(
+    route: tuple[int, ...], lanes: dict[int, _LaneSpec], limits: dict[int, float] | None = None
+) -> _Path:
+    """Join the centre lines of a route and resample them evenly; the speed cap is the curve
+    speed and the lanelets' speed limits, braked for in time."""
     pieces, starts, ends, total = [], {}, {}, 0.0
     for k, lid in enumerate(route):
         c = lanes[lid].center
@@ -694,14 +746,23 @@ def _make_path(route: tuple[int, ...], lanes: dict[int, _LaneSpec]) -> _Path:
     scale = s_raw[-1] / total  # lanelet lengths summed vs. the joined polyline
     starts = {k: v * scale for k, v in starts.items()}
     ends = {k: v * scale for k, v in ends.items()}
-    return _Path(
-        route, xy, th, kappa, _speed_cap(kappa, ds), starts, ends, ds, float(s[-1]), cKDTree(xy)
-    )
+    legal = np.full(n, np.inf)
+    for lid in route:
+        if limits and lid in limits:
+            m = (s >= starts[lid] - 1e-6) & (s <= ends[lid] + 1e-6)
+            legal[m] = np.minimum(legal[m], limits[lid])
+    cap = _speed_cap(kappa, ds, legal=legal)
+    return _Path(route, xy, th, kappa, cap, starts, ends, ds, float(s[-1]), cKDTree(xy))
 
 
-def _speed_cap(kappa: np.ndarray, ds: float, decel: float = 1.5) -> np.ndarray:
-    """Curve speed sqrt(a_lat / kappa), propagated backwards so a driver brakes in time."""
+def _speed_cap(
+    kappa: np.ndarray, ds: float, decel: float = 1.5, legal: np.ndarray | None = None
+) -> np.ndarray:
+    """Curve speed sqrt(a_lat / kappa) and the ``legal`` limit, propagated backwards so a driver
+    brakes in time."""
     cap = np.sqrt(_A_LAT / np.maximum(np.abs(kappa), 1e-4))
+    if legal is not None:
+        cap = np.minimum(cap, legal)
     for i in range(len(cap) - 2, -1, -1):
         cap[i] = min(cap[i], np.sqrt(cap[i + 1] ** 2 + 2 * decel * ds))
     return cap
@@ -792,7 +853,7 @@ class _World:
 
 
 def _make_world(road: _Road) -> _World:
-    paths = [_make_path(r, road.lanes) for r in road.routes]
+    paths = [_make_path(r, road.lanes, road.limits) for r in road.routes]
     zones = _conflict_zones(road)
     groups = [_path_groups(p, zones) for p in paths]
     neighbours: dict[int, tuple[int | None, int | None]] = {}
@@ -962,6 +1023,7 @@ class _Sim:
         self.static_W = np.array([o[3] for o in statics], dtype=float)
         self.n_lane_changes = 0
         self.t = 0
+        self.brakes: dict[int, list[tuple[int, int, float, float]]] = {}  # agent -> _brake_plan
 
     # ---------------------------------------------------------------- agents
     @property
@@ -1219,9 +1281,20 @@ class _Sim:
             acc = self.idm(act, gap, vlead)
             if self.w.zones:  # the stronger of the two constraints: leader or stop line
                 acc = np.minimum(acc, self.idm(act, self.zone_gaps(act), np.zeros(len(act))))
+            if self.brakes:
+                acc = self._braking(act, acc)
             if self.w.neighbours and t % 5 == 0:
                 self.lane_changes(act, cols, gap, vlead)
             self._integrate(act, acc)
+
+    def _braking(self, act: np.ndarray, acc: np.ndarray) -> np.ndarray:
+        """Scripted braking (``brakes``): during a phase, down to its target speed at its rate."""
+        acc = acc.copy()
+        for k, i in enumerate(act):
+            for start, end, decel, v_low in self.brakes.get(int(i), ()):
+                if start <= self.t < end:
+                    acc[k] = min(acc[k], float(np.clip((v_low - self.v[i]) / 0.5, -decel, 0.0)))
+        return acc
 
     def _integrate(self, act: np.ndarray, acc: np.ndarray) -> None:
         """One ballistic step (no reversing); agents that reach the end of their path leave."""
@@ -1237,6 +1310,44 @@ class _Sim:
                 self.active[i] = False
                 for claims in self.claims:
                     claims.pop(i, None)
+
+
+# ------------------------------------------------------------------------------------- situations
+@dataclass
+class _Situation:
+    """What makes Table I's styles choose differently (docs/dataset.md, "Where the styles
+    differ"), drawn per scenario from its own generator ``(seed, index, 1)``: the velocity-offset
+    and jerk weights disagree on how fast to reach the speed limit (slow starts, braking
+    leaders), dense traffic gives gaps and lead vehicles to keep a distance from."""
+
+    rng: np.random.Generator
+    density: float  # vehicles per km of lane at t = 0
+    slow_start: bool  # the ego starts at ``start_speed``, well below the limit
+    start_speed: float
+    braking_leader: bool  # the vehicle ahead in the ego's lane brakes again and again
+
+
+def _situation(rng: np.random.Generator) -> _Situation:
+    dense = rng.random() < 0.4
+    return _Situation(
+        rng=rng,
+        density=float(rng.uniform(18.0, 30.0) if dense else rng.uniform(8.0, 15.0)),
+        slow_start=bool(rng.random() < 0.45),
+        start_speed=float(rng.uniform(1.0, 5.0)),
+        braking_leader=bool(rng.random() < 0.5),
+    )
+
+
+def _brake_plan(rng: np.random.Generator, steps: int) -> list[tuple[int, int, float, float]]:
+    """Stop-and-go phases ``(first step, last step, deceleration, target speed)``: every 6-12 s
+    the leader brakes at 1.5-4 m/s² down to 0-5 m/s and holds that for 1-4 s."""
+    plan, t = [], float(rng.uniform(1.5, 6.0))
+    while t < steps * STEP_DT:
+        decel, v_low = float(rng.uniform(1.5, 4.0)), float(rng.uniform(0.0, 5.0))
+        length = float(rng.uniform(3.0, 6.0))
+        plan.append((round(t / STEP_DT), round((t + length) / STEP_DT), decel, v_low))
+        t += length + float(rng.uniform(6.0, 12.0))
+    return plan
 
 
 # ---------------------------------------------------------------------------- ego and placement
@@ -1259,19 +1370,24 @@ def _junction_range(world: _World, r: int) -> tuple[float, float] | None:
     return min(path.starts[lid] for lid in inside), max(path.ends[lid] for lid in inside)
 
 
-def _choose_ego(rng: np.random.Generator, world: _World, lanelet_goal: bool) -> _Ego:
-    """Ego start on a lane well before the junction (if any) and a goal 80-200 m down the route."""
+def _choose_ego(
+    rng: np.random.Generator, world: _World, lanelet_goal: bool, sit: _Situation
+) -> _Ego:
+    """Ego start on a lane well before the junction (if any) and a goal 80-200 m down the route;
+    a slow start (``sit.slow_start``) at 1-5 m/s."""
     road = world.road
     r = int(rng.choice(road.ego_routes))
     jr, goal_path = _junction_range(world, r), r
     if jr is not None:
         s, v = jr[0] - rng.uniform(45.0, 80.0), rng.uniform(6.0, 11.0)
+        v = sit.start_speed if sit.slow_start else v
         centre, glen = jr[1] + rng.uniform(20.0, 40.0), rng.uniform(20.0, 30.0)
         s = max(s, min(jr[0] - 30.0, centre - 0.5 * glen - 195.0))  # long way round the ring
         stop_gap = jr[0] - 1.0 - s - 0.5 * EGO_LENGTH
-        v = max(5.0, min(v, _safe_speed(stop_gap, 0.0, 1.4, 1.5, 2.0)))
+        v = max(min(v, 5.0), min(v, _safe_speed(stop_gap, 0.0, 1.4, 1.5, 2.0)))
     else:
         s, v = rng.uniform(100.0, 160.0), rng.uniform(7.0, min(15.0, 0.9 * road.speed_limit))
+        v = sit.start_speed if sit.slow_start else v
         centre, glen = s + rng.uniform(110.0, 170.0), rng.uniform(25.0, 40.0)
         beside = [p for p in world.neighbours.get(r, (None, None)) if p is not None]
         if beside and rng.random() < 0.35:  # the goal lies in the next lane: change lanes
@@ -1364,13 +1480,18 @@ def _slot_ok(world: _World, r: int, s: float, length: float) -> bool:
     return jr is None or s + 0.5 * length < jr[0] - 4.0 or s - 0.5 * length > jr[1] + 4.0
 
 
-def _try_place(sim: _Sim, rng: np.random.Generator, a: _Agent, gap: float = 10.0) -> bool:
+def _place(sim: _Sim, rng: np.random.Generator, a: _Agent, gap: float = 10.0) -> int:
+    """Add ``a`` where it fits (its index), else -1."""
     if not _slot_ok(sim.w, a.path, a.s, a.length):
-        return False
+        return -1
     a.v = _initial_speed(rng, sim.w, a) if a.v == 0.0 else a.v
     if not _fits(sim, a.path, a.s, a.d, a.length, a.width, gap):
-        return False
-    return sim.add(a) >= 0
+        return -1
+    return sim.add(a)
+
+
+def _try_place(sim: _Sim, rng: np.random.Generator, a: _Agent, gap: float = 10.0) -> bool:
+    return _place(sim, rng, a, gap) >= 0
 
 
 def _add_ghost(sim: _Sim, ego: _Ego, vlim: float) -> None:
@@ -1378,8 +1499,9 @@ def _add_ghost(sim: _Sim, ego: _Ego, vlim: float) -> None:
     sim.add(_Agent("ghost", EGO_LENGTH, EGO_WIDTH, v0, 1.4, 1.5, 2.0, ego.path, ego.s, ego.v))
 
 
-def _add_leader(sim: _Sim, rng: np.random.Generator, ego: _Ego) -> None:
-    """A slower vehicle ahead of the ego, in its lane or (on multi-lane roads) next to it."""
+def _add_leader(sim: _Sim, rng: np.random.Generator, ego: _Ego, sit: _Situation) -> None:
+    """A slower vehicle ahead of the ego, in its lane or (on multi-lane roads) next to it; with
+    ``sit.braking_leader`` it is in the ego's lane and brakes again and again (stop and go)."""
     world, vlim = sim.w, sim.w.road.speed_limit
     route0 = world.paths[ego.path].route[0]
     if world.road.junction:
@@ -1388,24 +1510,30 @@ def _add_leader(sim: _Sim, rng: np.random.Generator, ego: _Ego) -> None:
         left, right = world.neighbours.get(ego.path, (None, None))
         options = [ego.path] * 3 + [p for p in (left, right) if p is not None]
     for _ in range(6):
-        r = int(rng.choice(options))
+        r = ego.path if sit.braking_leader else int(rng.choice(options))
         kind = "car" if rng.random() < 0.8 else _pick_kind(rng, world, r)
         a = _new_agent(rng, kind, r, 0.0, vlim)
         a.v0 = vlim * float(rng.uniform(0.5, 0.75))
         gap = max(20.0, 1.5 * ego.v + 10.0) + rng.uniform(0.0, 25.0)
         a.s = ego.s + gap + 0.5 * (EGO_LENGTH + a.length)
         a.v = min(a.v0, ego.v * float(rng.uniform(0.7, 1.0)), _initial_speed(rng, world, a))
-        if _try_place(sim, rng, a, 8.0):
+        if sit.braking_leader:
+            a.v0 = vlim * float(rng.uniform(0.75, 1.0))
+            a.v = min(max(a.v, ego.v), _initial_speed(rng, world, a))
+        i = _place(sim, rng, a, 8.0)
+        if i >= 0:
+            if sit.braking_leader:
+                sim.brakes[i] = _brake_plan(sit.rng, sim.steps)
             return
 
 
-def _add_traffic(sim: _Sim, rng: np.random.Generator) -> None:
-    """Vehicles spread over the network at a random density (at most 22 at t = 0)."""
+def _add_traffic(sim: _Sim, rng: np.random.Generator, sit: _Situation) -> None:
+    """Vehicles spread over the network at the situation's density (at most 40 at t = 0)."""
     world, vlim = sim.w, sim.w.road.speed_limit
     lengths = np.array([p.length for p in world.paths])
     lanes = [lid for lid in world.road.lanes if lid not in world.road.junction]
     unique = sum(float(_cumlen(world.road.lanes[lid].center)[-1]) for lid in lanes)
-    target = min(22, int(round(rng.uniform(8.0, 15.0) * unique / 1000.0)))
+    target = min(40, int(round(sit.density * unique / 1000.0)))
     placed, weights = 0, lengths / lengths.sum()
     for _ in range(8 * target):
         if placed >= target:
@@ -1735,6 +1863,21 @@ def _scenario_tags(world: _World, ego: _Ego, sim: _Sim) -> set[Tag]:
     return tags
 
 
+def _speed_signs(ids: Iterator[int], road: _Road) -> list[tuple[TrafficSign, set[int]]]:
+    """One (virtual) MAX_SPEED sign per distinct limit, with the lanelets it holds on, so the
+    loader's speed limits (``scenarios.speed_limits``) see what the traffic was simulated with."""
+    by_limit: dict[float, set[int]] = {}
+    for lid in sorted(road.lanes):
+        by_limit.setdefault(road.limit(lid), set()).add(lid)
+    out = []
+    for limit, lids in sorted(by_limit.items()):
+        first = min(lids)
+        element = TrafficSignElement(TrafficSignIDZamunda.MAX_SPEED, [f"{limit:.4f}"])
+        start = np.asarray(road.lanes[first].right[0], dtype=float)
+        out.append((TrafficSign(next(ids), [element], {first}, start, virtual=True), lids))
+    return out
+
+
 def _assemble(
     world: _World, ego: _Ego, sim: _Sim, parked: list, peds: list, index: int, seed: int
 ) -> tuple[Scenario, PlanningProblemSet]:
@@ -1752,8 +1895,10 @@ def _assemble(
     network = LaneletNetwork.create_from_lanelet_list(_lanelets(road.lanes), cleanup_ids=False)
     for inter in road.intersections:
         network.add_intersection(inter)
-    scenario.add_objects(network)
     ids = itertools.count(road.next_id)
+    for sign, lids in _speed_signs(ids, road):
+        network.add_traffic_sign(sign, lids)
+    scenario.add_objects(network)
     scenario.add_objects([_static_obstacle(next(ids), p) for p in parked])
     scenario.add_objects([_dynamic_obstacle(next(ids), tr) for tr in _vehicle_tracks(sim) + peds])
     problem = _planning_problem(next(ids), world, ego, sim.steps, scenario.lanelet_network)
@@ -1780,12 +1925,13 @@ def _generate(index: int, seed: int) -> tuple[_World, _Ego, _Sim, list, list[_Tr
     rng = np.random.default_rng([seed, index])
     duration = float(rng.uniform(20.0, 35.0))
     world = _make_world(_BUILDERS[kind](rng, duration))
-    ego = _choose_ego(rng, world, lanelet_goal=index % 3 == 0)
+    sit = _situation(np.random.default_rng([seed, index, 1]))
+    ego = _choose_ego(rng, world, index % 3 == 0, sit)
     parked = _place_parked(rng, world, ego)
     sim = _Sim(world, int(round(duration / STEP_DT)), rng, parked)
     _add_ghost(sim, ego, world.road.speed_limit)
-    _add_leader(sim, rng, ego)
-    _add_traffic(sim, rng)
+    _add_leader(sim, rng, ego, sit)
+    _add_traffic(sim, rng, sit)
     _add_cyclists(sim, rng)
     _settle_speeds(sim)
     sim.run()
