@@ -4,15 +4,19 @@ Three measurements (issue 15, item 1), each printed as a plain table:
 
 - ``costs FILES...``: roll out the default style of each file's first planning problem and, at
   every replanning step, take the planner's cost matrix C (feasible candidates × terms). Per term:
-  the median over steps of the spread of the raw term over the step's candidates (10th–90th
-  percentile), and that spread times each style's weight next to the shared reference-path term
-  at weight 5.0. A term whose weighted spread is far below the others' cannot move a choice.
-  Also the share of steps at which the five styles' choices are all the same candidate.
+  the median over steps of the raw term of default's choice and of its spread over all
+  candidates (10th–90th percentile), and per style the median spread of the weighted term over
+  the style's 10 % cheapest candidates (the ones its choice is made among), next to the shared
+  reference-path term at weight 5.0: a term whose weighted spread there is far below the
+  others' cannot move a choice. Also the share of steps at which all five styles chose alike.
 - ``families DATA_DIR [--tol M]``: per scenario family (the map name of the scenario id, e.g.
   ``SynthStraight``, or the country of a real file) and per style pair, the share of states in
   which both styles choose the same trajectory (``style_gap`` < tol), from the built dataset.
 - ``latacc DATA_DIR``: per style, the distribution of |v·Δψ/Δt| (≈ |v²κ|) of the futures at their
   2 Hz states: median, 95th percentile, maximum, share above 4 and 6 m/s².
+- ``rollout FILES... [--a-lat-max A]``: plan the files closed-loop without writing a dataset
+  (e.g. before/after the lateral-acceleration limit: ``--a-lat-max 1e9`` is none) and print
+  Table II over all states, the ambiguous share, |v²κ| per style and same-choice per pair.
 
 Run with the worktree's sources first on the path, e.g.
 ``PYTHONPATH=src python benchmarks/style_separation.py families data/style300``.
@@ -45,9 +49,8 @@ def cost_scales(files: list[Path], max_steps: int) -> None:
     from stylevla.scenarios.load import ScenarioError, load_episodes
 
     weights = style_weight_matrix(STYLES)
-    spreads: list[np.ndarray] = []
-    same = 0
-    steps = 0
+    spreads, chosen, near = [], [], []
+    same = steps = 0
     for f in files:
         try:
             ep = load_episodes(f)[0][0]
@@ -58,10 +61,24 @@ def cost_scales(files: list[Path], max_steps: int) -> None:
         state = ep.initial
         for _ in range(max_steps):
             res = planner.plan(state)
-            if res.n_feasible < 2:
+            if res.n_feasible < 10:
                 break
             c = res.costs
             spreads.append(np.percentile(c, 90, axis=0) - np.percentile(c, 10, axis=0))
+            # per style: the spread of each weighted term over its 10 % cheapest candidates,
+            # the ones in contention for its choice
+            total = c @ weights.T
+            k = max(2, len(c) // 10)
+            near.append(
+                np.stack(
+                    [
+                        np.ptp(c[np.argsort(total[:, s])[:k]] * weights[s], axis=0)
+                        for s in range(len(STYLES))
+                    ]
+                )
+            )
+            if res.choices["default"] is not None:
+                chosen.append(c[res.choices["default"]])
             steps += 1
             same += len({res.choices[s] for s in STYLES}) == 1
             traj = res.trajectories["default"]
@@ -74,14 +91,18 @@ def cost_scales(files: list[Path], max_steps: int) -> None:
         print("no planning steps")
         return
     med = np.median(np.stack(spreads), axis=0)
+    ch = np.median(np.stack(chosen), axis=0)
+    nr = np.median(np.stack(near), axis=0)  # (styles, terms)
     print(f"{steps} planning steps from {len(files)} files; all five styles chose the same")
     print(f"candidate at {100.0 * same / steps:.1f} % of them")
-    print()
-    head = f"{'term':<28}{'raw p10-p90':>12}" + "".join(f"{s:>10}" for s in STYLES)
+    print("raw: median over steps of the term of default's choice, and of its 10th-90th")
+    print("percentile spread over all candidates; per style: median spread (max - min) of the")
+    print("weighted term over the style's 10 % cheapest candidates")
+    head = f"{'term':<28}{'chosen':>8}{'p10-p90':>9}" + "".join(f"{s[:8]:>9}" for s in STYLES)
     print(head)
     for j, term in enumerate(COST_TERMS):
-        cells = "".join(f"{weights[k, j] * med[j]:>10.3f}" for k in range(len(STYLES)))
-        print(f"{term:<28}{med[j]:>12.3f}{cells}")
+        cells = "".join(f"{nr[k, j]:>9.3f}" for k in range(len(STYLES)))
+        print(f"{term:<28}{ch[j]:>8.3f}{med[j]:>9.3f}{cells}")
 
 
 # --------------------------------------------------------------------------------- families
@@ -144,6 +165,78 @@ def latacc(data_dir: Path) -> None:
         )
 
 
+# ---------------------------------------------------------------------------------- rollout
+def _rollout_one(args: tuple[str, float]) -> tuple[str, str | None, list[tuple]]:
+    from stylevla.dataset.rows import rollout_rows
+    from stylevla.planner.frenet import PlannerConfig, VehicleParams, peak_lateral_acceleration
+    from stylevla.scenarios.load import ScenarioError, load_episodes
+
+    path, a_lat = args
+    config = PlannerConfig(vehicle=VehicleParams(a_lat_max=a_lat))
+    try:
+        episodes, _ = load_episodes(Path(path))
+        out = []
+        for ep in episodes[:1]:
+            rows, _ = rollout_rows(ep, config)
+            for r in rows:
+                f = np.asarray(r["future"], dtype=float)
+                heading = np.concatenate([[0.0], np.unwrap(f[:, 5])])
+                v = np.concatenate([[r["ego_history"][-1][3]], f[:, 3]])
+                peak = float(peak_lateral_acceleration(v[None], heading[None])[0]) * 0.2  # 2 Hz
+                gaps = {k: g for k, g in r["style_gap"].items() if g is not None}
+                out.append(
+                    (r["scenario_id"], r["style"], f[:, 3].mean(), r["features"][4], peak, gaps)
+                )
+        return path, None, out
+    except (ScenarioError, ValueError, RuntimeError) as exc:
+        return path, str(exc).splitlines()[0][:100], []
+
+
+def rollout(files: list[Path], a_lat: float, workers: int) -> None:
+    """Plan FILES closed-loop (first planning problem each) without writing a dataset and print
+    Table II (all states), per-pair same-choice shares, ambiguous share and |v²κ| per style."""
+    import multiprocessing as mp
+
+    from stylevla.dataset.ambiguity import is_ambiguous
+
+    with mp.Pool(workers) as pool:
+        results = pool.map(_rollout_one, [(str(f), a_lat) for f in files], chunksize=1)
+    rows = [r for _, err, rs in results if err is None for r in rs]
+    failed = [(Path(p).name, err) for p, err, _ in results if err is not None]
+    print(f"a_lat_max = {a_lat:g} m/s²: {len(rows)} states from {len(files) - len(failed)} files")
+    for name, err in failed:
+        print(f"  failed {name}: {err}")
+    amb = [is_ambiguous(g) for *_, g in rows]
+    print(f"ambiguous: {100.0 * np.mean(amb):.1f} %")
+    print(
+        f"{'style':<10}{'n':>6}{'v mean':>8}{'j rms':>8}{'|v²κ| p50':>10}{'p95':>7}{'max':>7}{'>4 %':>6}{'>6 %':>6}"
+    )
+    for s in STYLES:
+        v = np.array([r[2] for r in rows if r[1] == s])
+        j = np.array([r[3] for r in rows if r[1] == s])
+        lat = np.array([r[4] for r in rows if r[1] == s])
+        if not len(v):
+            continue
+        print(
+            f"{s:<10}{len(v):>6}{v.mean():>8.2f}{j.mean():>8.3f}{np.median(lat):>10.2f}"
+            f"{np.percentile(lat, 95):>7.2f}{lat.max():>7.2f}{100 * np.mean(lat > 4):>6.1f}"
+            f"{100 * np.mean(lat > 6):>6.1f}"
+        )
+    same: dict[tuple[str, str], list[bool]] = defaultdict(list)
+    for _, style, *_, gaps in rows:
+        for other, g in gaps.items():
+            a, b = sorted((style, other), key=STYLES.index)
+            same[(a, b)].append(g < 1e-6)
+    print(
+        "same choice %: "
+        + " ".join(
+            f"{a[:3]}/{b[:3]}={100 * np.mean(same[(a, b)]):.0f}"
+            for a, b in itertools.combinations(STYLES, 2)
+            if same[(a, b)]
+        )
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -155,10 +248,17 @@ def main() -> None:
     f.add_argument("--tol", type=float, default=1e-6)
     la = sub.add_parser("latacc")
     la.add_argument("data_dir", type=Path)
+    ro = sub.add_parser("rollout")
+    ro.add_argument("files", nargs="+", type=Path)
+    ro.add_argument("--a-lat-max", type=float, default=4.0)
+    ro.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     if args.cmd == "costs":
         files = [p for a in args.files for p in (sorted(a.glob("*.xml")) if a.is_dir() else [a])]
         cost_scales(files, args.max_steps)
+    elif args.cmd == "rollout":
+        files = [p for a in args.files for p in (sorted(a.glob("*.xml")) if a.is_dir() else [a])]
+        rollout(files, args.a_lat_max, args.workers)
     elif args.cmd == "families":
         families(args.data_dir, args.tol)
     else:

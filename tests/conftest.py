@@ -21,8 +21,10 @@ def write_straight_road(
     lanes: int = 2,
     ego_v: float = 10.0,
     disconnected_goal: bool = False,
+    speed_limit: float | None = None,
 ) -> Path:
-    """A straight multi-lane road along ``heading`` with a slower lead car, as real CommonRoad XML."""
+    """A straight multi-lane road along ``heading`` with a slower lead car, as real CommonRoad XML;
+    ``speed_limit`` [m/s]: a MAX_SPEED sign on every lane."""
     from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
     from commonroad.common.util import Interval
     from commonroad.geometry.shape import Rectangle
@@ -74,7 +76,18 @@ def write_straight_road(
     scenario = Scenario(
         dt=dt, scenario_id=ScenarioID.from_benchmark_id("ZAM_Test-1_1_T-1", "2020a")
     )
-    scenario.add_objects(LaneletNetwork.create_from_lanelet_list(lanelets))
+    network = LaneletNetwork.create_from_lanelet_list(lanelets)
+    if speed_limit is not None:
+        from commonroad.scenario.traffic_sign import (
+            TrafficSign,
+            TrafficSignElement,
+            TrafficSignIDZamunda,
+        )
+
+        element = TrafficSignElement(TrafficSignIDZamunda.MAX_SPEED, [str(speed_limit)])
+        sign = TrafficSign(500, [element], {1}, rot([0.0], [-2.0])[0], virtual=True)
+        network.add_traffic_sign(sign, set(range(1, lanes + 1)))
+    scenario.add_objects(network)
     n = int(round(8.0 / dt))
     if with_obstacle:
         lead_v = 0.5 * ego_v

@@ -163,3 +163,23 @@ def test_malformed_future_rows_are_skipped(tmp_path, row_factory):
     assert row["samples"] == 2
     assert row["avg_velocity"] == pytest.approx(2.0)
     assert row["rms_jerk"] == pytest.approx(0.0)
+
+
+def test_unambiguous_view_drops_states_where_every_style_chose_alike(tmp_path, row_factory):
+    """Table II's third view: kept instances some other style's choice differs from by at
+    least 0.3 m ADE; a kept instance whose every gap is below it is left out."""
+    store = _tiny(tmp_path, row_factory)
+    alike = dict.fromkeys(("balanced", "comfort", "sporty", "safety"), 0.29)
+    store.write_shard(
+        "c",
+        [row_factory("default", scenario_id="C", v=20.0, gaps=alike, conformance=95.0, kept=True)],
+    )
+    st = dataset_stats(tmp_path)
+    assert st["n_kept"] == 4 and st["n_ambiguous"] == 1 and st["n_unambiguous_kept"] == 3
+    unamb, kept = st["table"]["unambiguous"], st["table"]["kept"]
+    assert kept["default"]["samples"] == 3 and unamb["default"]["samples"] == 2
+    assert unamb["default"]["avg_velocity"] == pytest.approx(10.0)  # the 20 m/s one is out
+    console = _console()
+    print_stats(tmp_path, console)
+    out = console.file.getvalue()
+    assert "unambiguous kept instances (3" in out and "1 of 5 instances" in out

@@ -121,3 +121,53 @@ def test_the_frame_reaches_behind_the_rear_axle_where_the_route_starts_at_the_eg
     frame, _ = FrenetStylePlanner(ep, PlannerConfig(occlusion=False))._crop_reference(st)
     assert behind(frame) > VehicleParams().rear_axle_offset + 10.0
     assert FrenetStylePlanner(ep, PlannerConfig(occlusion=False)).plan(st).n_feasible > 0
+
+
+def _fast_into_the_ring(tmp_path):
+    """A synthetic roundabout's episode and a state 12 m before the route's sharpest bend at
+    12 m/s: too fast for the ring (radius ~20 m: v²κ ≈ 7 m/s²)."""
+    from stylevla.scenarios.load import EgoState
+    from stylevla.scenarios.synth import write_synthetic_scenario
+
+    ep = load_episodes(write_synthetic_scenario(4, 0, tmp_path))[0][0]
+    ref = ep.reference_path
+    heading = np.unwrap(np.arctan2(*np.diff(ref, axis=0).T[::-1]))
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref, axis=0).T))])
+    kappa = np.gradient(heading, s[1:])
+    sharp = int(np.argmax(np.abs(kappa[: len(kappa) // 2])))
+    i = int(np.searchsorted(s, s[sharp] - 12.0))
+    state = EgoState(time_step=0, x=ref[i, 0], y=ref[i, 1], heading=heading[i], v=12.0, a=0.0)
+    return ep, state
+
+
+def test_every_style_keeps_the_lateral_acceleration_limit_into_a_bend(tmp_path):
+    """frenetix checks curvature and yaw rate, not v²κ; without the limit the styles take the
+    ring's entry at up to ~7 m/s² (the same 1 m/s² stays feasible for every candidate)."""
+    from stylevla.planner.frenet import VehicleParams, peak_lateral_acceleration
+
+    ep, state = _fast_into_the_ring(tmp_path)
+    limited = FrenetStylePlanner(ep, PlannerConfig(occlusion=False)).plan(state)
+    loose_cfg = PlannerConfig(occlusion=False, vehicle=VehicleParams(a_lat_max=1e9))
+    loose = FrenetStylePlanner(ep, loose_cfg).plan(state)
+
+    def peaks(result):
+        return {
+            s: float(peak_lateral_acceleration(t.v[None], np.unwrap(t.heading)[None])[0])
+            for s, t in result.trajectories.items()
+            if t is not None
+        }
+
+    assert max(peaks(loose).values()) > 5.0
+    assert peaks(limited) and max(peaks(limited).values()) <= VehicleParams().a_lat_max + 0.05
+    assert limited.n_feasible < loose.n_feasible
+
+
+def test_lateral_limit_falls_back_to_the_gentlest_candidates_rather_than_none():
+    from stylevla.planner.frenet import LAT_ACC_FALLBACK_MARGIN, lateral_feasible
+
+    t = np.arange(31) * 0.1
+    heading = np.stack([0.5 * t, 0.6 * t, 0.9 * t])  # yaw rates 0.5, 0.6, 0.9 rad/s
+    v = np.full_like(heading, 10.0)  # v·ψ' = 5, 6, 9 m/s²
+    assert lateral_feasible(v, heading, 5.5).tolist() == [True, False, False]
+    keep = lateral_feasible(v, heading, 4.0)  # none within 4: the ones within the margin of 5
+    assert keep.tolist() == [True, 5.0 + LAT_ACC_FALLBACK_MARGIN >= 6.0, False]

@@ -284,3 +284,29 @@ def test_multilane_road_markings(loaded: list[Loaded]) -> None:
     }
     assert {LineMarking.SOLID, LineMarking.DASHED} <= marks
     assert any(lanelet.adj_right_same_direction for lanelet in straight.lanelet_network.lanelets)
+
+
+def test_situations_where_the_styles_differ_are_common(monkeypatch) -> None:
+    """Over 20 scenarios (issue 15): slow starts, stop-and-go leaders that brake hard, speed
+    limits that change along the ego's route, pedestrians stepping out from behind parked cars."""
+    import stylevla.scenarios.synth as synth
+
+    stepped_out = []
+    emerging = synth._emerging_ped
+
+    def counted(*args, **kwargs):
+        track = emerging(*args, **kwargs)
+        stepped_out.append(track is not None)
+        return track
+
+    monkeypatch.setattr(synth, "_emerging_ped", counted)
+    slow = braking = changes = 0
+    for index in range(20):
+        world, ego, sim, _, _ = synth._generate(index, 5)
+        slow += ego.v <= 5.0
+        for i, plan in sim.brakes.items():
+            v = sim.rec[3, :, i]
+            drops = [v[a] - np.nanmin(v[a:b]) for a, b, *_ in plan if np.isfinite(v[a])]
+            braking += bool(drops) and max(drops) > 3.0
+        changes += len({world.road.limit(lid) for lid in world.paths[ego.path].route}) > 1
+    assert slow >= 5 and braking >= 5 and changes >= 5 and sum(stepped_out) >= 2

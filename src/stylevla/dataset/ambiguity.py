@@ -37,7 +37,9 @@ def future_ade(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]) -> fl
 
 def ambiguous_mask(gaps: np.ndarray, tol: float = AMBIGUITY_ADE_M) -> np.ndarray:
     """Row-wise ``is_ambiguous`` of an (N, K) array of gaps (NaN: no such style's future)."""
-    gaps = np.asarray(gaps, dtype=float).reshape(len(gaps), -1)
+    gaps = np.asarray(gaps, dtype=float)
+    if gaps.ndim != 2 or not gaps.size:
+        return np.zeros(len(gaps), dtype=bool)
     known = np.isfinite(gaps)
     worst = np.where(known, gaps, -np.inf).max(axis=1, initial=-np.inf)
     return known.any(axis=1) & (worst < tol)
@@ -48,20 +50,3 @@ def is_ambiguous(gaps: Mapping[str, float | None], tol: float = AMBIGUITY_ADE_M)
     with no other style's future is not ambiguous (nothing shows that the command is idle)."""
     row = [np.nan if g is None else float(g) for g in gaps.values()]
     return bool(ambiguous_mask(np.array([row]), tol)[0]) if row else False
-
-
-def differing_styles(
-    style: str,
-    future: Sequence[Sequence[float]],
-    others: Mapping[str, Sequence[Sequence[float]] | None],
-    tol: float = AMBIGUITY_ADE_M,
-) -> dict[str, float]:
-    """The other styles whose future differs from ``future`` by ``tol`` or more: style → ADE."""
-    out = {}
-    for other, fut in others.items():
-        if other == style or fut is None:
-            continue
-        gap = future_ade(future, fut)
-        if np.isfinite(gap) and gap >= tol:
-            out[other] = gap
-    return out

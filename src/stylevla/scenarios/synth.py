@@ -15,8 +15,12 @@ A scenario is built in four steps from one numpy Generator seeded with ``(seed, 
 Situations in which Table I's styles choose differently are drawn per scenario (``_Situation``,
 from its own generator so the map and traffic draws stay as they were): dense traffic (40 % of
 scenarios: 18-30 instead of 8-15 vehicles per km of lane), a slow start (45 %: the ego at
-1-5 m/s, so the styles reach the limit at their own pace) and a braking leader (50 %: the vehicle
-ahead in the ego's lane brakes at 1.5-4 m/s² to 0-5 m/s every 6-12 s, stop and go).
+1-5 m/s, so the styles reach the limit at their own pace), a braking leader (50 %: the vehicle
+ahead in the ego's lane brakes at 1.5-4 m/s² to 0-5 m/s every 6-12 s, stop and go) and, in town,
+a second row of parked cars along the ego's route (60 %: occluders for the phantom-risk and
+visibility terms) with, in 60 % of those, a pedestrian who steps out from between two of its cars
+and crosses when the simulated traffic leaves a gap. Multi-lane roads change their speed limit along the way (60 %: one or two of
+four segments), junction arms off the main road are 30 km/h zones (half of them).
 
 The ego is simulated too, as a hidden IDM vehicle, so the traffic around it behaves as it would
 around a normally driven ego (nobody cuts into its gap, nobody crosses its path just in front of
@@ -1325,6 +1329,9 @@ class _Situation:
     slow_start: bool  # the ego starts at ``start_speed``, well below the limit
     start_speed: float
     braking_leader: bool  # the vehicle ahead in the ego's lane brakes again and again
+    kerbside_parking: bool  # a second row of parked cars along the ego's route
+    emerging_pedestrian: bool  # someone steps out from behind that row
+    ego_rows: list = field(default_factory=list)  # (kerb index, cars) of that row, once placed
 
 
 def _situation(rng: np.random.Generator) -> _Situation:
@@ -1335,6 +1342,8 @@ def _situation(rng: np.random.Generator) -> _Situation:
         slow_start=bool(rng.random() < 0.45),
         start_speed=float(rng.uniform(1.0, 5.0)),
         braking_leader=bool(rng.random() < 0.5),
+        kerbside_parking=bool(rng.random() < 0.6),
+        emerging_pedestrian=bool(rng.random() < 0.6),
     )
 
 
@@ -1609,22 +1618,58 @@ def _parked_row(
         s += ln + float(rng.uniform(0.8, 2.5))
 
 
-def _place_parked(rng: np.random.Generator, world: _World, ego: _Ego) -> list[tuple]:
-    """Rows of parked cars; the first one next to the road just ahead of the ego."""
+def _place_parked(
+    rng: np.random.Generator, world: _World, ego: _Ego, sit: _Situation
+) -> list[tuple]:
+    """Rows of parked cars; the first one next to the road just ahead of the ego, and with
+    ``sit.kerbside_parking`` a second one further along its route (occluders for the phantom
+    and visibility terms)."""
     curbs, out = world.road.curbs, []
     if not curbs:
         return out
     target, _ = world.paths[ego.path].pose(ego.s + float(rng.uniform(10.0, 80.0)))
-    for row in range(int(rng.integers(1, 4))):
-        if row == 0:
+    ahead = []
+    if sit.kerbside_parking:
+        far = min(ego.s + float(sit.rng.uniform(60.0, 130.0)), world.paths[ego.path].length - 20)
+        ahead.append(world.paths[ego.path].pose(far)[0])
+    n_rows = int(rng.integers(1, 4)) + len(ahead)
+    for row in range(n_rows):
+        if 0 < row <= len(ahead):
+            dists = [np.hypot(*(c.xy - ahead[row - 1]).T) for c in curbs]
+            ci = int(np.argmin([d.min() for d in dists]))
+            s = float(_cumlen(curbs[ci].xy)[int(np.argmin(dists[ci]))]) - 5.0
+        elif row == 0:
             dists = [np.hypot(*(c.xy - target).T) for c in curbs]
             ci = int(np.argmin([d.min() for d in dists]))
             s = float(_cumlen(curbs[ci].xy)[int(np.argmin(dists[ci]))]) - 5.0
         else:
             ci = int(rng.integers(len(curbs)))
             s = float(rng.uniform(0.0, _cumlen(curbs[ci].xy)[-1]))
+        first = len(out)
         _parked_row(rng, curbs[ci], s, world.road.crossings, out)
+        if 0 < row <= len(ahead):
+            sit.ego_rows.append((ci, out[first:]))
     return out
+
+
+def _emerging_ped(rng: np.random.Generator, sim: _Sim, curb: _Curb, row: list) -> _Track | None:
+    """A pedestrian hidden behind a row of parked cars who steps out through a gap between two
+    of them and crosses the road when the simulated traffic leaves a gap (the ego's planner does
+    not take part in that decision: a slower or faster style may meet it)."""
+    cs = _cumlen(curb.xy)
+    tree = cKDTree(curb.xy)
+    arcs = sorted(float(cs[tree.query(car[0])[1]]) for car in row)
+    half = sorted(0.5 * car[2] for car in row)
+    gaps = [0.5 * (a + b) for a, b in itertools.pairwise(arcs) if b - a > 2 * half[-1] + 0.8]
+    if not gaps:
+        return None
+    kerb, _, out = _curb_pose(curb, float(rng.choice(gaps)))
+    others = [shapely.LineString(c.xy) for c in sim.w.road.curbs if c is not curb]
+    width = min((o.distance(shapely.Point(kerb)) for o in others), default=2 * LANE_WIDTH)
+    width = float(np.clip(width, LANE_WIDTH, 4 * LANE_WIDTH))
+    along = _unit(float(np.arctan2(*(curb.xy[-1] - curb.xy[0])[::-1])))
+    crossing = _Crossing(kerb + 0.3 * out, kerb - (width + 0.5) * out, along)
+    return _crossing_ped(rng, sim, crossing, from_a=True)
 
 
 # ----------------------------------------------------------------------------- pedestrians
@@ -1683,9 +1728,12 @@ class _Track:
     v: np.ndarray
 
 
-def _crossing_ped(rng: np.random.Generator, sim: _Sim, cr: _Crossing) -> _Track:
-    """Walk along the sidewalk to the kerb, wait for a gap in traffic, cross, walk on."""
-    a, b = (cr.a, cr.b) if rng.random() < 0.5 else (cr.b, cr.a)
+def _crossing_ped(
+    rng: np.random.Generator, sim: _Sim, cr: _Crossing, from_a: bool = False
+) -> _Track:
+    """Walk along the sidewalk to the kerb, wait for a gap in traffic, cross, walk on (from a
+    random end, or from ``a`` with ``from_a``)."""
+    a, b = (cr.a, cr.b) if from_a or rng.random() < 0.5 else (cr.b, cr.a)
     out = (a - b) / np.linalg.norm(a - b)
     sign = 1.0 if rng.random() < 0.5 or sim.w.road.junction else -1.0
     side_a, side_b = a + 2.2 * out, b - 2.2 * out
@@ -1927,7 +1975,7 @@ def _generate(index: int, seed: int) -> tuple[_World, _Ego, _Sim, list, list[_Tr
     world = _make_world(_BUILDERS[kind](rng, duration))
     sit = _situation(np.random.default_rng([seed, index, 1]))
     ego = _choose_ego(rng, world, index % 3 == 0, sit)
-    parked = _place_parked(rng, world, ego)
+    parked = _place_parked(rng, world, ego, sit)
     sim = _Sim(world, int(round(duration / STEP_DT)), rng, parked)
     _add_ghost(sim, ego, world.road.speed_limit)
     _add_leader(sim, rng, ego, sit)
@@ -1935,7 +1983,13 @@ def _generate(index: int, seed: int) -> tuple[_World, _Ego, _Sim, list, list[_Tr
     _add_cyclists(sim, rng)
     _settle_speeds(sim)
     sim.run()
-    return world, ego, sim, parked, _pedestrians(rng, sim, ego)
+    peds = _pedestrians(rng, sim, ego)
+    if sit.emerging_pedestrian:
+        for ci, row in sit.ego_rows:
+            track = _emerging_ped(sit.rng, sim, world.road.curbs[ci], row)
+            if track is not None and len(track.v) >= 3:
+                peds.append(track)
+    return world, ego, sim, parked, peds
 
 
 def _xml_bytes(scenario: Scenario, problems: PlanningProblemSet) -> bytes:
