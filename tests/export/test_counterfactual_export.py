@@ -67,7 +67,7 @@ def cf_data(tmp_path_factory) -> tuple[Path, dict[str, dict]]:
 
 @pytest.fixture(scope="module")
 def cf_export(cf_data, tmp_path_factory):
-    root, rows = cf_data
+    root, _rows = cf_data
     out = tmp_path_factory.mktemp("cf_export")
     summary = export_dataset(root, out, drop_ambiguous=("train",), counterfactual=True)
     records = {s: json.loads(llava_path(out, s).read_text(encoding="utf-8")) for s in SPLITS}
@@ -76,7 +76,7 @@ def cf_export(cf_data, tmp_path_factory):
 
 def test_ambiguous_samples_leave_train_only(cf_data, cf_export):
     _, rows = cf_data
-    out, summary, records = cf_export
+    out, _summary, records = cf_export
     factual = {
         s: [r for r in recs if not r["meta"]["counterfactual"]] for s, recs in records.items()
     }
@@ -139,7 +139,7 @@ def test_counterfactual_samples_are_the_evaluations_queries(cf_data, cf_export):
 
 
 def test_hf_and_llamafactory_get_the_counterfactual_samples(cf_export):
-    out, summary, records = cf_export
+    out, _summary, records = cf_export
     hf = pq.read_table(hf_path(out, "train"), columns=["id", "command"]).to_pylist()
     assert [r["id"] for r in hf] == [r["id"] for r in records["train"]]
     lf = json.loads((out / "llamafactory" / "train.json").read_text(encoding="utf-8"))
