@@ -190,5 +190,5 @@ def test_bad_ambiguity_options_are_clear_errors(cf_data, tmp_path):
         export_dataset(root, tmp_path / "x", drop_ambiguous=("training",))
     with pytest.raises(ValueError, match="ambiguity_tol"):
         export_dataset(root, tmp_path / "x", ambiguity_tol=0.0)
-    with pytest.raises(ValueError, match="all .* ambiguous"):
+    with pytest.raises(ValueError, match=r"all .* ambiguous"):
         export_dataset(root, tmp_path / "x", drop_ambiguous=SPLITS, ambiguity_tol=5.0)
