@@ -58,7 +58,7 @@ BUNDLED = "bundled"
 #: disagree with the trajectories corrected (SinD 0.1 → 0.5 s, some highD 0.1 → 0.2 s),
 #: routes in the ego's direction, candidates from a state partly off the road may regain it
 #: within 1 s (synthetic scenarios plan as before).
-BUILD_VERSION = 4
+BUILD_VERSION = 5
 #: Default wall-clock limit per scenario file [s] and memory cap per worker process [GiB]. The
 #: slowest real files of the corpus take about a minute on a loaded 2-core machine; a worker
 #: holds about 250 MB.
