@@ -21,8 +21,13 @@ def write_straight_road(
     lanes: int = 2,
     ego_v: float = 10.0,
     disconnected_goal: bool = False,
+    parked_at: float | None = None,
+    follower_gap: float | None = None,
 ) -> Path:
-    """A straight multi-lane road along ``heading`` with a slower lead car, as real CommonRoad XML."""
+    """A straight multi-lane road along ``heading`` with a slower lead car, as real CommonRoad XML.
+
+    ``parked_at``: a parked car (static obstacle) that far along the ego's lane; ``follower_gap``:
+    a car that far behind the ego in its lane, recorded at the ego's initial speed."""
     from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
     from commonroad.common.util import Interval
     from commonroad.geometry.shape import Rectangle
@@ -30,7 +35,7 @@ def write_straight_road(
     from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
     from commonroad.prediction.prediction import TrajectoryPrediction
     from commonroad.scenario.lanelet import Lanelet, LaneletNetwork, LineMarking
-    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType, StaticObstacle
     from commonroad.scenario.scenario import Scenario, ScenarioID
     from commonroad.scenario.state import CustomState, InitialState
     from commonroad.scenario.trajectory import Trajectory
@@ -99,6 +104,46 @@ def write_straight_road(
         scenario.add_objects(
             DynamicObstacle(
                 100,
+                ObstacleType.CAR,
+                shape,
+                init,
+                TrajectoryPrediction(Trajectory(1, states), shape),
+            )
+        )
+    if parked_at is not None:
+        scenario.add_objects(
+            StaticObstacle(
+                300,
+                ObstacleType.PARKED_VEHICLE,
+                Rectangle(4.5, 1.8),
+                InitialState(time_step=0, position=rot([parked_at], [0.0])[0], orientation=heading),
+            )
+        )
+    if follower_gap is not None:
+        x0 = 5.0 - follower_gap
+        states = [
+            CustomState(
+                time_step=i,
+                position=rot([x0 + ego_v * i * dt], [0.0])[0],
+                orientation=heading,
+                velocity=ego_v,
+                acceleration=0.0,
+            )
+            for i in range(1, n + 1)
+        ]
+        init = InitialState(
+            time_step=0,
+            position=rot([x0], [0.0])[0],
+            orientation=heading,
+            velocity=ego_v,
+            acceleration=0.0,
+            yaw_rate=0.0,
+            slip_angle=0.0,
+        )
+        shape = Rectangle(4.5, 1.8)
+        scenario.add_objects(
+            DynamicObstacle(
+                101,
                 ObstacleType.CAR,
                 shape,
                 init,

@@ -795,6 +795,210 @@ def _fmt(x, digits: int = 2) -> str:
     return "–" if x is None or x != x else f"{x:.{digits}f}"
 
 
+class _DriveModelOption(click.Option):
+    """``drive --model``: the planner drivers and every runner the registry knows."""
+
+    def get_help_record(self, ctx):
+        from stylevla.eval.runners import RUNNER_USAGE
+
+        forms = ["planner:STYLE|commanded (the project's planner, the reference)"]
+        forms += [u for p, u in RUNNER_USAGE.items() if p != "baseline"]
+        forms.append("baseline:constant-velocity|constant-acceleration|ctra")
+        self.help = f"{self.help or ''} {'; '.join(forms)}.".strip()
+        return super().get_help_record(ctx)
+
+
+@main.command()
+@click.argument("scenarios", nargs=-1, required=True)
+@click.option("--model", cls=_DriveModelOption, required=True, help="Who drives; one of")
+@click.option(
+    "--out",
+    "out",
+    required=True,
+    type=_Folder("drive run", output=True),
+    help="DRIVE_DIR to write (resumed if it exists).",
+)
+@click.option(
+    "--styles",
+    default="all",
+    show_default=True,
+    help="Comma-separated styles, or all.",
+)
+@click.option("--view", type=click.Choice(["bev", "fpv"]), default="bev", show_default=True)
+@click.option(
+    "--agents",
+    type=click.Choice(["replay", "reactive"]),
+    default="replay",
+    show_default=True,
+    help="Other road users: as recorded, or IDM agents that react to the ego.",
+)
+@click.option(
+    "--tracker",
+    type=click.Choice(["perfect", "bicycle"]),
+    default="perfect",
+    show_default=True,
+    help="How the ego follows an answer: exactly, or a kinematic bicycle with a controller.",
+)
+@click.option(
+    "--max-seconds",
+    type=click.FloatRange(0, min_open=True),
+    default=60.0,
+    show_default=True,
+    help="Time limit of an episode in simulated seconds.",
+)
+@click.option(
+    "--held-out-commands",
+    is_flag=True,
+    help="Command the styles with the held-out paraphrases (never in a training export).",
+)
+@click.option("--no-animations", is_flag=True, help="Do not write the episodes' BEV animations.")
+@click.option(
+    "--workers",
+    type=click.IntRange(0, 512),
+    default=None,
+    help="Worker processes (default: CPU count; 0 runs in this process, without the limits).",
+)
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
+@click.option("--ray-address", default=None, help="Address of a running Ray cluster.")
+@click.option(
+    "--seed", type=int, default=0, show_default=True, help="Seed of synthetic:N and the commands."
+)
+@click.option(
+    "--limit", type=click.IntRange(1), default=None, help="Drive at most N scenario files."
+)
+@click.option(
+    "--time-limit",
+    type=click.FloatRange(0, min_open=True),
+    default=600.0,
+    show_default=True,
+    help="Wall-clock limit per episode in seconds (a worker past it is killed, the episode "
+    "recorded in failures.jsonl).",
+)
+@click.option("--base-url", default=None, help="OpenAI-compatible endpoint (openai: models).")
+@click.option(
+    "--api-key-env",
+    default=DEFAULT_API_KEY_ENV,
+    show_default=True,
+    help="Environment variable with the API key (never written anywhere).",
+)
+@click.option("--temperature", type=float, default=None)
+@click.option("--max-tokens", type=click.IntRange(1), default=None)
+@click.option("--timeout", type=float, default=None, help="Seconds per request (openai:).")
+@click.option("--device", default=None, help="torch device for hf: models.")
+@click.option("--dtype", default=None, help="torch dtype for hf: models, e.g. bfloat16.")
+def drive(
+    scenarios,
+    model,
+    out,
+    styles,
+    view,
+    agents,
+    tracker,
+    max_seconds,
+    held_out_commands,
+    no_animations,
+    workers,
+    executor,
+    ray_address,
+    seed,
+    limit,
+    time_limit,
+    base_url,
+    api_key_env,
+    temperature,
+    max_tokens,
+    timeout,
+    device,
+    dtype,
+) -> None:
+    """Let MODEL drive every episode of SCENARIOS in every style, closed loop, and score it.
+
+    SCENARIOS as for build (files, folders, synthetic:N[:SEED], bundled). Every 0.5 s the view is
+    rendered from the ego's actual state, the prompt written as the export writes it, the answer
+    parsed and followed for 0.5 s. Writes episodes.jsonl, metrics.json, report.md and an
+    animation per episode; rerunning the same command resumes (docs/closed_loop.md).
+    """
+    from rich.markup import escape
+
+    from stylevla.drive.loop import DriveConfig
+    from stylevla.drive.run import DriveError
+    from stylevla.drive.run import drive as drive_run
+    from stylevla.styles import STYLES, parse_styles
+
+    try:
+        style_tuple = STYLES if styles.strip().lower() == "all" else parse_styles(styles)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--styles") from exc
+    config = DriveConfig(
+        view=view,
+        agents=agents,
+        tracker=tracker,
+        max_seconds=max_seconds,
+        held_out_commands=held_out_commands,
+        seed=seed,
+        animate=not no_animations,
+    )
+    options = {"base_url": base_url, "api_key_env": api_key_env}
+    for key, value in (
+        ("temperature", temperature),
+        ("max_tokens", max_tokens),
+        ("timeout", timeout),
+        ("device", device),
+        ("dtype", dtype),
+    ):
+        if value is not None:
+            options[key] = value
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    with _progress("drive", "episodes · {task.fields[failed]} failed") as progress:
+        bar = progress.add_task("drive", total=None, failed=0)
+        failed = {"n": 0}
+
+        def on_progress(line, i, n):
+            if line is not None and "failed" in line:
+                failed["n"] += 1
+                progress.console.print(
+                    f"[yellow]failed[/] {escape(line['id'])}: {escape(line['failed'])}",
+                    emoji=False,
+                    highlight=False,
+                )
+            progress.update(bar, completed=i, total=n, failed=failed["n"])
+
+        try:
+            summary = drive_run(
+                list(scenarios),
+                model,
+                out,
+                config,
+                style_tuple,
+                workers=workers,
+                executor=executor,
+                ray_address=ray_address,
+                limit=limit,
+                runner_options=options,
+                time_limit_s=time_limit,
+                on_progress=on_progress,
+            )
+        except DriveError as exc:
+            progress.stop()
+            _fail(exc)
+    o = summary.metrics.get("overall") or {}
+    console.print(
+        f"{summary.driven} episodes driven, {summary.skipped_existing} already done, "
+        f"{len(summary.failed)} failed in {summary.seconds:.1f} s · goal {_pct(o.get('goal_rate'))} % · "
+        f"collision {_pct(o.get('collision_rate'))} % · off-road {_pct(o.get('off_road_rate'))} % · "
+        f"CL score {_fmt(o.get('score'), 3)}",
+        highlight=False,
+    )
+    for source, reason in summary.failed:
+        console.print(f"  [yellow]failed[/] {escape(source)}: {escape(reason)}", highlight=False)
+    console.print(f"report: {Path(out) / 'report.md'}")
+    if summary.stopped is not None:
+        sys.exit(128 + summary.stopped)
+    if summary.driven == 0 and summary.skipped_existing == 0:
+        err.print("error: no episode could be driven (reasons above and in failures.jsonl)")
+        sys.exit(1)
+
+
 @main.command()
 @click.option("--model", cls=_ModelOption, required=True, help="One of")
 @click.option(
@@ -860,18 +1064,45 @@ def serve(
     )
 
 
+class _RunFolder(_Folder):
+    """An evaluation run or a drive run (``stylevla report`` takes both)."""
+
+    def __init__(self) -> None:
+        super().__init__("evaluation run")
+
+    def convert(self, value, param, ctx) -> Path:
+        from stylevla import folders
+
+        if folders.is_kind(value, folders.DRIVE):
+            return Path(value)
+        return super().convert(value, param, ctx)
+
+
 @main.command()
-@click.argument("run_dirs", nargs=-1, required=True, type=_Folder("evaluation run"))
+@click.argument("run_dirs", nargs=-1, required=True, type=_RunFolder())
 @click.option(
     "--out", "out", required=True, type=_Folder("report", output=True), help="REPORT_DIR to write."
 )
 def report(run_dirs, out) -> None:
-    """Put evaluated runs side by side: the paper's table columns, per style, figures (md, CSV, JSON)."""
+    """Put evaluated runs side by side: the paper's table columns, per style, figures (md, CSV, JSON).
+
+    Drive runs (stylevla drive) among RUN_DIRS get a closed-loop section beside the open-loop rows."""
     import json
 
+    from stylevla import folders
     from stylevla.eval.evaluate import compare_runs
     from stylevla.eval.run import META_NAME
 
+    drive_dirs = [d for d in run_dirs if folders.is_kind(d, folders.DRIVE)]
+    run_dirs = [d for d in run_dirs if d not in drive_dirs]
+    if drive_dirs:
+        from stylevla.drive.report import compare_drives
+
+        try:
+            console.print(f"report: {compare_drives(drive_dirs, run_dirs, out)}")
+        except (OSError, ValueError) as exc:
+            _fail(exc)
+        return
     for run_dir in run_dirs:  # a run cut short by its endpoint has nothing to score yet
         meta_path = run_dir / META_NAME
         meta = json.loads(meta_path.read_text(encoding="utf-8")) if meta_path.is_file() else {}

@@ -5,9 +5,10 @@ file that only that stage writes, named by the stage's own constant: ``manifest.
 ``instances/`` (dataset, ``dataset.store``), ``export_meta.json`` (export, ``export.llava``),
 ``predictions.jsonl`` or ``metrics.json`` (evaluation run), ``compact_config.json`` or
 ``train_config.yaml`` (training run), ``adapter_config.json`` (a LoRA checkpoint, peft's name),
-``comparison.json`` (a ``stylevla report`` folder). ``require`` checks a folder a command reads,
-``check_output`` one it is about to write (missing, empty, of the same kind, or of no known kind:
-fine; a file or a folder of another kind: refused). Both raise ``FolderError`` with one line
+``comparison.json`` (a ``stylevla report`` folder), ``episodes.jsonl`` or ``drive_meta.json``
+(a drive run, ``drive.run``; it holds a ``metrics.json`` too and is not an evaluation run).
+``require`` checks a folder a command reads, ``check_output`` one it is about to write (missing,
+empty, of the same kind, or of no known kind: fine; a file or a folder of another kind: refused). Both raise ``FolderError`` with one line
 that says what the path is and what was expected, before anything is written; nothing here
 writes. The stage modules that own the names are imported lazily and only as far as needed
 (training-run names live in modules that import torch), so a check that passes imports only the
@@ -26,6 +27,7 @@ EVAL_RUN = "evaluation run"
 TRAIN_RUN = "training run"
 CHECKPOINT = "LoRA checkpoint"
 REPORT = "report"
+DRIVE = "drive run"
 
 #: (module, constant) naming the marker files of each kind, cheapest module first; a plain
 #: string is a file name no module of ours defines.
@@ -45,7 +47,10 @@ _MARKERS: dict[str, tuple[tuple[str, str] | str, ...]] = {
     ),
     CHECKPOINT: ("adapter_config.json",),  # peft's file name (train.trainer.merge reads it)
     REPORT: ("comparison.json",),  # written by eval.report.compare_runs
+    DRIVE: (("stylevla.drive.run", "EPISODES_NAME"), ("stylevla.drive.run", "META_NAME")),
 }
+#: A folder with the markers of the value is not of the key's kind (shared file names).
+_NOT_IF: dict[str, str] = {EVAL_RUN: DRIVE}
 #: The command that makes each kind.
 MAKERS = {
     DATASET: "stylevla build",
@@ -54,6 +59,7 @@ MAKERS = {
     TRAIN_RUN: "stylevla train",
     CHECKPOINT: "stylevla train (its checkpoint-N folders)",
     REPORT: "stylevla report",
+    DRIVE: "stylevla drive",
 }
 
 
@@ -75,7 +81,9 @@ def _article(kind: str) -> str:
 def is_kind(path: str | os.PathLike[str], kind: str) -> bool:
     """Whether the folder ``path`` holds a marker file of ``kind``."""
     path = Path(path)
-    return path.is_dir() and any((path / _name(m)).exists() for m in _MARKERS[kind])
+    if not path.is_dir() or not any((path / _name(m)).exists() for m in _MARKERS[kind]):
+        return False
+    return kind not in _NOT_IF or not is_kind(path, _NOT_IF[kind])
 
 
 def kinds(path: str | os.PathLike[str]) -> list[str]:

@@ -137,9 +137,9 @@ def response_features(
 
 
 # --------------------------------------------------------------------------- metrics
-def _tol_array(tol: Mapping[str, float] | None) -> np.ndarray:
+def _tol_array(tol: Mapping[str, float] | None, features: Sequence[str] = FEATURES) -> np.ndarray:
     t = dict(TOLERANCE) if tol is None else {**TOLERANCE, **tol}
-    return np.array([t[f] for f in FEATURES], dtype=np.float64)
+    return np.array([t[f] for f in features], dtype=np.float64)
 
 
 def _pair_differences(f: np.ndarray) -> np.ndarray:
@@ -175,17 +175,20 @@ def command_response(
     valid: np.ndarray,
     tol: Mapping[str, float] | None = None,
     styles: Sequence[str] = STYLES,
+    features: Sequence[str] = FEATURES,
 ) -> dict[str, Any]:
     """Command response and effect size (module docstring) from (S, K, F) features.
 
-    ``valid`` (S, K): the answer to style j's command on state s parsed. Returns ``features``
+    ``valid`` (S, K): the answer to style j's command on state s parsed; ``features`` names the
+    F columns (``FEATURES`` unless another test, e.g. the closed loop's style order, brings its
+    own with their tolerances in ``tol``). Returns ``features``
     ({f: cases, agree, cases_answered, rate, rate_answered, effect_size}), ``pairs`` ({"j–k":
     the same pooled over features}), ``pooled`` (all cases; ``effect_size`` the mean of the
     features' slopes), ``tolerance``."""
     pred_f = np.asarray(pred_f, dtype=np.float64)
     gt_f = np.asarray(gt_f, dtype=np.float64)
     valid = np.asarray(valid, dtype=bool)
-    tol_arr = _tol_array(tol)
+    tol_arr = _tol_array(tol, features)
     dg = _pair_differences(gt_f)
     dp = _pair_differences(np.where(valid[..., None], pred_f, np.nan))
     pairs = style_pairs(gt_f.shape[1])
@@ -198,7 +201,7 @@ def command_response(
     slope_ok = cases & both & np.isfinite(dp)
     feats: dict[str, Any] = {}
     slopes = []
-    for i, name in enumerate(FEATURES):
+    for i, name in enumerate(features):
         block = case_summary(cases[..., i], agree[..., i], both[..., i])
         m = slope_ok[..., i]
         block["effect_size"] = _slope(dp[..., i][m], dg[..., i][m])
@@ -216,7 +219,7 @@ def command_response(
             for p, (j, k) in enumerate(pairs)
         },
         "pooled": pooled,
-        "tolerance": {f: float(t) for f, t in zip(FEATURES, tol_arr, strict=True)},
+        "tolerance": {f: float(t) for f, t in zip(features, tol_arr, strict=True)},
         "margin": MARGIN,
     }
 
