@@ -206,6 +206,18 @@ COMMANDS: dict[str, tuple[list[str], tuple[str, ...]]] = {
         ["build", "bundled", "--out", "{P}", "--workers", "0", "--limit", "1"],
         ("file", "below_file", "export", "run"),
     ),
+    "drive": (
+        ["drive", "{P}", "--model", "baseline:ctra", "--out", "{OUT}", "--workers", "0"],
+        _IN,
+    ),
+    "drive --out": (
+        ["drive", "bundled", "--model", "baseline:ctra", "--out", "{P}", "--workers", "0"],
+        ("file", "below_file", "dataset", "export", "run"),
+    ),
+    "drive --model compact:": (
+        ["drive", "bundled", "--model", "compact:{P}", "--out", "{OUT}", "--workers", "0"],
+        (*_IN, "dataset", "export"),
+    ),
 }
 CASES = [(name, wrong) for name, (_, wrongs) in COMMANDS.items() for wrong in wrongs]
 

@@ -949,38 +949,44 @@ def drive(
         if value is not None:
             options[key] = value
     workers = (os.cpu_count() or 1) if workers is None else workers
-    with _progress("drive", "episodes · {task.fields[failed]} failed") as progress:
-        bar = progress.add_task("drive", total=None, failed=0)
-        failed = {"n": 0}
+    bars: dict = {}
+    failed = {"n": 0}
 
-        def on_progress(line, i, n):
-            if line is not None and "failed" in line:
-                failed["n"] += 1
-                progress.console.print(
-                    f"[yellow]failed[/] {escape(line['id'])}: {escape(line['failed'])}",
-                    emoji=False,
-                    highlight=False,
-                )
-            progress.update(bar, completed=i, total=n, failed=failed["n"])
-
-        try:
-            summary = drive_run(
-                list(scenarios),
-                model,
-                out,
-                config,
-                style_tuple,
-                workers=workers,
-                executor=executor,
-                ray_address=ray_address,
-                limit=limit,
-                runner_options=options,
-                time_limit_s=time_limit,
-                on_progress=on_progress,
+    def on_progress(line, i, n):
+        if "bar" not in bars:  # started once the run is planned: errors before it print alone
+            progress = _progress("drive", "episodes · {task.fields[failed]} failed")
+            progress.start()
+            bars["bar"] = (progress, progress.add_task("drive", total=n, failed=0))
+        progress, bar = bars["bar"]
+        if line is not None and "failed" in line:
+            failed["n"] += 1
+            progress.console.print(
+                f"[yellow]failed[/] {escape(line['id'])}: {escape(line['failed'])}",
+                emoji=False,
+                highlight=False,
             )
-        except DriveError as exc:
+        progress.update(bar, completed=i, total=n, failed=failed["n"])
+
+    try:
+        summary = drive_run(
+            list(scenarios),
+            model,
+            out,
+            config,
+            style_tuple,
+            workers=workers,
+            executor=executor,
+            ray_address=ray_address,
+            limit=limit,
+            runner_options=options,
+            time_limit_s=time_limit,
+            on_progress=on_progress,
+        )
+    except DriveError as exc:
+        _fail(exc)
+    finally:
+        for progress, _ in bars.values():
             progress.stop()
-            _fail(exc)
     o = summary.metrics.get("overall") or {}
     console.print(
         f"{summary.driven} episodes driven, {summary.skipped_existing} already done, "

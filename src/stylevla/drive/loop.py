@@ -22,7 +22,9 @@ Design, per tick (the ego at its actual state, scenario time on the 0.1 s grid):
    time and speed windows), the end of the obstacle data, or the time limit (simulated
    seconds). The first that holds ends the episode, in that order.
 
-Runner errors that are the endpoint's (``EndpointError``) end the episode without a result
+Each tick records the time of its phases (``timing``: writing the prompt, rendering, the
+answer — ``seconds`` —, parsing, ``tick`` = all four; the animation frame; executing the five
+steps). Runner errors that are the endpoint's (``EndpointError``) end the episode without a result
 (the run records the reason, a rerun drives it again). The result keeps every driven 0.1 s
 state, every tick's outcome and timing, the collision (with nuPlan's fault class) and the live
 obstacle table the metrics read.
@@ -243,8 +245,10 @@ def drive_episode(
         end = end_at(state, moved=False)
         index = 0
         while end is None:
+            t_start = time.perf_counter()
             row = prompt_row(live, state, executed, horizon)
             prompt = write_prompt(row, command, policy.template, horizon=horizon)
+            t_prompt = time.perf_counter()
             scene = None
             image = None
             if policy.needs_image or animator is not None:
@@ -265,6 +269,7 @@ def drive_episode(
                 "step": state.time_step,
                 "seconds": round(seconds, 6),
             }
+            t1 = time.perf_counter()
             parsed = (
                 parse_answer(answer.text, horizon_s=horizon) if answer.failure is None else None
             )
@@ -279,7 +284,9 @@ def drive_episode(
                     detail=(answer.failure or parsed.detail)[:RAW_KEEP],
                     raw=(answer.text or "")[:RAW_KEEP],
                 )
+            t_parse = time.perf_counter()
             result.ticks.append(record)
+            t_animate = time.perf_counter()
             if animator is not None:
                 knots = plan.sample(state.time_step + ANSWER_STRIDE * np.arange(1, 7))
                 animator.add(
@@ -290,6 +297,7 @@ def drive_episode(
                     f"{style} t={(state.time_step - start) * STEP_DT:.1f}s v={state.v:.1f}",
                     image=image if config.view == "bev" else None,
                 )
+            t_exec = time.perf_counter()
             for _ in range(ANSWER_STRIDE):
                 world.step(state.time_step, state)
                 nxt = tracker.step(state, plan)
@@ -299,6 +307,15 @@ def drive_episode(
                 end = end_at(state, moved=True)
                 if end is not None:
                     break
+            t_end = time.perf_counter()
+            record["timing"] = {  # seconds: the tick's phases (``seconds`` is the answer's)
+                "prompt": round(t_prompt - t_start, 6),
+                "render": round(t0 - t_prompt, 6),
+                "parse": round(t_parse - t1, 6),
+                "tick": round(t_parse - t_start, 6),
+                "animate": round(t_exec - t_animate, 6),
+                "execute": round(t_end - t_exec, 6),
+            }
             index += 1
         result.end_reason = end
         result.agents_left_log = len(world.left_log_at)

@@ -204,6 +204,18 @@ def _worker_policy(spec: DriveSpec):
     return _WORKER["policy"], _WORKER["reference"]
 
 
+def _release_worker() -> None:
+    """Close and forget this process's policies and renderers."""
+    for key in ("policy", "reference"):
+        policy = _WORKER.get(key)
+        if policy is not None:
+            policy.close()
+    views = _WORKER.get("views")
+    if views is not None:
+        views.close()
+    _WORKER.clear()
+
+
 def init_worker(spec: DriveSpec) -> None:
     """Build the policy before the first task (so loading a model does not count against the
     first episode's time limit), and import the loop's modules."""
@@ -445,20 +457,21 @@ def drive(
     usable, bad = parse_specs(specs, config.seed)
     if not usable:
         raise DriveError("no usable scenarios (" + "; ".join(f"{s}: {r}" for s, r in bad) + ")")
-    from stylevla.drive.policy import EXPORT_ONLY, PLANNER_PREFIX
+    from stylevla.drive.policy import EXPORT_ONLY
 
     if model in EXPORT_ONLY:
         raise DriveError(
             f"{model} answers from an export's logged planner futures, which a closed loop does "
             "not have; use planner:STYLE or planner:commanded as the reference"
         )
-    if model.startswith(f"{PLANNER_PREFIX}:"):
-        from stylevla.drive.planner_runner import PlannerPolicy
-
-        try:
-            PlannerPolicy(model.partition(":")[2])
-        except ValueError as exc:
-            raise DriveError(str(exc)) from None
+    spec = DriveSpec(model, config, str(drive_dir), runner_options)
+    try:  # the model is built here once, so a bad spec or path stops the run before it starts
+        _worker_policy(spec)
+    except (ValueError, TypeError, OSError) as exc:
+        _release_worker()
+        raise DriveError(str(exc)) from None
+    if workers > 0 or executor == "ray":
+        _release_worker()  # the workers build their own
     old_meta = _check_meta(drive_dir, model, config)
     drive_dir.mkdir(parents=True, exist_ok=True)
     episodes_path = drive_dir / EPISODES_NAME
@@ -470,7 +483,6 @@ def drive(
         time_s=time_limit_s,
         memory_bytes=None if memory_cap_gib is None else int(memory_cap_gib * 2**30),
     )
-    spec = DriveSpec(model, config, str(drive_dir), runner_options)
     with _stop_on_signals(stop):
         tasks, problems = make_tasks(
             specs, drive_dir, styles, config.seed, limit, max(0, min(workers, os.cpu_count() or 1))
@@ -531,6 +543,7 @@ def drive(
             meta["finished"] = meta["sessions"][-1]["finished"]
         atomic_write_json(drive_dir / META_NAME, meta)
         summary.metrics = evaluate_drive(drive_dir)
+    _release_worker()
     return summary
 
 

@@ -1,0 +1,100 @@
+"""DRIVE_DIR: resumable after a kill, one model per folder, failures recorded, the report."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from stylevla import folders
+from stylevla.drive.loop import DriveConfig
+from stylevla.drive.run import (
+    EPISODES_NAME,
+    FAILURES_NAME,
+    DriveError,
+    drive,
+    read_episodes,
+)
+from stylevla.styles import STYLES
+
+QUICK = DriveConfig(animate=False, max_seconds=4.0)
+
+
+def test_a_killed_drive_resumes_without_redoing_finished_episodes(straight_road, tmp_path):
+    road = straight_road("road.xml", with_obstacle=False)
+    out = tmp_path / "drive"
+    cmd = [
+        sys.executable, "-m", "stylevla", "drive", str(road), "--model",
+        "baseline:constant-velocity", "--styles", "all", "--out", str(out), "--workers", "0",
+        "--no-animations", "--max-seconds", "4",
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    path = out / EPISODES_NAME
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if path.is_file() and len(path.read_text().splitlines()) >= 2:
+            break
+        assert proc.poll() is None, proc.stdout.read().decode()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate()
+    before = {r["id"]: r for r in read_episodes(out)}
+    assert 2 <= len(before) < len(STYLES)
+    announced = []
+    summary = drive(
+        [str(road)],
+        "baseline:constant-velocity",
+        out,
+        QUICK,
+        workers=1,
+        on_progress=lambda line, i, n: announced.append(n) if line is None else None,
+    )
+    after = {r["id"]: r for r in read_episodes(out)}
+    assert summary.skipped_existing == len(before) and summary.driven == len(STYLES) - len(before)
+    assert announced == [len(STYLES) - len(before)]
+    assert set(after) == {f"ZAM_Test-1_1_T-1__200__{s}" for s in STYLES}
+    assert all(after[i] == before[i] for i in before)  # the finished lines are untouched
+    lines = path.read_text().splitlines()
+    assert len(lines) == len(STYLES)  # no episode was driven twice
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["overall"]["episodes"] == len(STYLES)
+    assert folders.is_kind(out, folders.DRIVE) and not folders.is_kind(out, folders.EVAL_RUN)
+
+
+def test_a_drive_dir_belongs_to_one_model_and_one_configuration(straight_road, tmp_path):
+    road = straight_road("road.xml", with_obstacle=False)
+    out = tmp_path / "drive"
+    drive([str(road)], "baseline:ctra", out, QUICK, styles=("sporty",), workers=0)
+    with pytest.raises(DriveError, match="holds episodes of 'baseline:ctra'"):
+        drive([str(road)], "baseline:constant-velocity", out, QUICK, workers=0)
+    with pytest.raises(DriveError, match="other settings"):
+        drive([str(road)], "baseline:ctra", out, DriveConfig(animate=False), workers=0)
+    with pytest.raises(DriveError, match="logged planner futures"):
+        drive([str(road)], "baseline:oracle", tmp_path / "other", QUICK, workers=0)
+    with pytest.raises(DriveError, match="planner:commanded or planner:STYLE"):
+        drive([str(road)], "planner:fast", tmp_path / "other", QUICK, workers=0)
+    assert not (tmp_path / "other").exists()
+
+
+def test_files_that_cannot_be_driven_are_recorded_and_the_batch_goes_on(straight_road, tmp_path):
+    good = straight_road("good.xml", with_obstacle=False)
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<commonRoad><lanelet")
+    unreachable = straight_road("far.xml", with_obstacle=False, disconnected_goal=True)
+    out = tmp_path / "drive"
+    summary = drive(
+        [str(good), str(broken), str(unreachable)],
+        "baseline:ctra",
+        out,
+        QUICK,
+        styles=("comfort",),
+        workers=0,
+    )
+    assert summary.driven == 1 and [r["style"] for r in read_episodes(out)] == ["comfort"]
+    reasons = [json.loads(line) for line in (out / FAILURES_NAME).read_text().splitlines()]
+    text = " ".join(r["reason"] for r in reasons)
+    assert "cannot read CommonRoad XML" in text and "no route to the goal" in text
