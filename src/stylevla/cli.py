@@ -853,6 +853,14 @@ class _DriveModelOption(click.Option):
 )
 @click.option("--no-animations", is_flag=True, help="Do not write the episodes' BEV animations.")
 @click.option(
+    "--reference",
+    "reference_dir",
+    type=_Folder("drive run"),
+    default=None,
+    help="A planner:commanded DRIVE_DIR of the same scenarios and options: its episodes are the "
+    "reference (progress, style order) instead of driving the planner again.",
+)
+@click.option(
     "--workers",
     type=click.IntRange(0, 512),
     default=None,
@@ -897,6 +905,7 @@ def drive(
     max_seconds,
     held_out_commands,
     no_animations,
+    reference_dir,
     workers,
     executor,
     ray_address,
@@ -981,6 +990,7 @@ def drive(
             runner_options=options,
             time_limit_s=time_limit,
             on_progress=on_progress,
+            reference_dir=reference_dir,
         )
     except DriveError as exc:
         _fail(exc)

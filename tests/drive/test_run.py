@@ -98,3 +98,33 @@ def test_files_that_cannot_be_driven_are_recorded_and_the_batch_goes_on(straight
     reasons = [json.loads(line) for line in (out / FAILURES_NAME).read_text().splitlines()]
     text = " ".join(r["reason"] for r in reasons)
     assert "cannot read CommonRoad XML" in text and "no route to the goal" in text
+
+
+def test_a_planner_run_is_the_reference_of_other_runs(straight_road, tmp_path):
+    road = str(straight_road("road.xml"))
+    one = ("sporty",)
+    drive([road], "planner:commanded", tmp_path / "planner", QUICK, styles=one, workers=0)
+    drive([road], "baseline:ctra", tmp_path / "own", QUICK, styles=one, workers=0)
+    drive(
+        [road],
+        "baseline:ctra",
+        tmp_path / "shared",
+        QUICK,
+        styles=one,
+        workers=0,
+        reference_dir=tmp_path / "planner",
+    )
+    own, shared = read_episodes(tmp_path / "own")[0], read_episodes(tmp_path / "shared")[0]
+    assert shared["reference"].pop("from") == str(tmp_path / "planner")
+    assert own["reference"] == shared["reference"]  # read back = driven again
+    assert own["metrics"]["progress_ratio"] == shared["metrics"]["progress_ratio"]
+    with pytest.raises(DriveError, match="not a planner:commanded drive run"):
+        drive([road], "baseline:ctra", tmp_path / "x", QUICK, reference_dir=tmp_path / "own")
+    with pytest.raises(DriveError, match="other settings"):
+        drive(
+            [road],
+            "baseline:ctra",
+            tmp_path / "x",
+            DriveConfig(max_seconds=5.0),
+            reference_dir=tmp_path / "planner",
+        )

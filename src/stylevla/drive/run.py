@@ -26,6 +26,7 @@ and ``report.md`` are rewritten from ``episodes.jsonl`` at the end of every run.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import os
@@ -50,6 +51,11 @@ ANIMATIONS_DIR = "animations"
 #: Default wall-clock limit per episode task [s] and memory cap per worker [GiB].
 DEFAULT_TIME_LIMIT_S = 600.0
 DEFAULT_MEMORY_CAP_GIB = 4.0
+#: The closed loop's reference driver.
+REFERENCE_MODEL = "planner:commanded"
+#: The options the planner's driving depends on (the view, the command's wording, the seed of
+#: the paraphrases and the animations do not change it).
+PLANNER_FIELDS = ("agents", "tracker", "horizon_s", "max_seconds", "samples", "occlusion")
 #: Decimals of the driven states kept in an episode line.
 TRAJECTORY_DECIMALS = 4
 
@@ -67,6 +73,8 @@ class DriveTask:
     source: str
     planning_problem_id: int
     style: str
+    #: the planner reference's block, when read from a ``--reference`` DRIVE_DIR
+    reference: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -253,7 +261,6 @@ def drive_task(task: DriveTask, spec: DriveSpec) -> dict[str, Any]:
     """Drive one episode and return its line (runs in a worker). Raises with a one-line reason
     when the planning problem cannot be driven."""
     from stylevla.drive.loop import DriveConfig, drive_episode, driven_array
-    from stylevla.drive.metrics import clearances, route_progress, style_features
     from stylevla.scenarios.load import ScenarioError
 
     start = time.perf_counter()
@@ -265,17 +272,18 @@ def drive_task(task: DriveTask, spec: DriveSpec) -> dict[str, Any]:
         raise ScenarioError(failures.get(task.planning_problem_id, "planning problem not found"))
     views = _views(episode)
     result = drive_episode(episode, policy, task.style, config, views)
-    if reference_policy is None:
-        reference = result
+    if task.reference is not None:
+        reference = dict(task.reference)
+    elif reference_policy is None:
+        reference = reference_block(result)
     else:
         ref_config = DriveConfig(**{**config.to_json(), "animate": False})
-        reference = drive_episode(episode, reference_policy, task.style, ref_config, views)
-    ref_driven = driven_array(reference.states)
-    ref_s = route_progress(episode.reference_path, ref_driven[:, 1:3])
-    ref_progress = float(ref_s[-1] - ref_s[0])
+        reference = reference_block(
+            drive_episode(episode, reference_policy, task.style, ref_config, views)
+        )
     from stylevla.drive.metrics import episode_metrics
 
-    metrics = episode_metrics(result, ref_progress)
+    metrics = episode_metrics(result, reference["progress_m"])
     animation = None
     if result.animation is not None:
         rel = f"{ANIMATIONS_DIR}/{task.id}.gif"
@@ -301,21 +309,73 @@ def drive_task(task: DriveTask, spec: DriveSpec) -> dict[str, Any]:
         "agents_left_log": result.agents_left_log,
         "collision": result.collision,
         "metrics": metrics,
-        "reference": {
-            "model": "planner:commanded",
-            "end_reason": reference.end_reason,
-            "goal_reached": reference.end_reason == "goal",
-            "collision": reference.collision is not None,
-            "at_fault_collision": bool(reference.collision and reference.collision["at_fault"]),
-            "off_road": reference.end_reason == "off_road",
-            "progress_m": ref_progress,
-            "features": style_features(ref_driven, clearances(ref_driven, reference.table)),
-        },
+        "reference": reference,
         "ticks": result.ticks,
         "trajectory": [[round(float(v), TRAJECTORY_DECIMALS) for v in row] for row in driven],
         "animation": animation,
         "seconds": round(time.perf_counter() - start, 3),
     }
+
+
+def reference_block(result) -> dict[str, Any]:
+    """What an episode line keeps of the planner reference's drive of the same episode."""
+    from stylevla.drive.loop import driven_array
+    from stylevla.drive.metrics import clearances, route_progress, style_features
+
+    driven = driven_array(result.states)
+    s = route_progress(result.episode.reference_path, driven[:, 1:3])
+    return {
+        "model": REFERENCE_MODEL,
+        "end_reason": result.end_reason,
+        "goal_reached": result.end_reason == "goal",
+        "collision": result.collision is not None,
+        "at_fault_collision": bool(result.collision and result.collision["at_fault"]),
+        "off_road": result.end_reason == "off_road",
+        "progress_m": float(s[-1] - s[0]),
+        "features": style_features(driven, clearances(driven, result.table)),
+    }
+
+
+def reference_from_line(line: dict[str, Any]) -> dict[str, Any]:
+    """The same block from an episode line of a ``planner:commanded`` DRIVE_DIR (its own
+    metrics are what ``reference_block`` computes of its drive)."""
+    m = line["metrics"]
+    return {
+        "model": REFERENCE_MODEL,
+        "end_reason": line["end_reason"],
+        "goal_reached": m["goal_reached"],
+        "collision": m["collision"],
+        "at_fault_collision": m["at_fault_collision"],
+        "off_road": m["off_road"],
+        "progress_m": m["progress_m"],
+        "features": m["features"],
+    }
+
+
+def load_references(
+    reference_dir: str | os.PathLike[str], config: DriveConfig
+) -> dict[str, dict[str, Any]]:
+    """Episode id → reference block of a ``planner:commanded`` DRIVE_DIR driven with the same
+    ``PLANNER_FIELDS`` as ``config``; ``DriveError`` for any other folder."""
+    reference_dir = Path(reference_dir)
+    meta = read_meta(reference_dir)
+    if meta.get("model") != REFERENCE_MODEL:
+        raise DriveError(
+            f"--reference {reference_dir}: not a {REFERENCE_MODEL} drive run "
+            f"(it holds {meta.get('model')!r})"
+        )
+    mine = {k: v for k, v in config.to_json().items() if k in PLANNER_FIELDS}
+    theirs = {k: v for k, v in (meta.get("config") or {}).items() if k in PLANNER_FIELDS}
+    if mine != theirs:
+        raise DriveError(
+            f"--reference {reference_dir} was driven with other settings ({meta.get('config')})"
+        )
+    out = {}
+    for line in read_episodes(reference_dir):
+        block = reference_from_line(line)
+        block["from"] = str(reference_dir)
+        out[line["id"]] = block
+    return out
 
 
 def _task_or_reason(task: DriveTask, spec: DriveSpec) -> dict[str, Any]:
@@ -436,12 +496,15 @@ def drive(
     time_limit_s: float | None = DEFAULT_TIME_LIMIT_S,
     memory_cap_gib: float | None = DEFAULT_MEMORY_CAP_GIB,
     on_progress: Callable[[dict[str, Any] | None, int, int], None] | None = None,
+    reference_dir: str | os.PathLike[str] | None = None,
 ) -> DriveSummary:
     """Drive every episode of ``specs`` × ``styles`` with ``model`` into ``drive_dir`` (module
     docstring). ``on_progress(None, 0, n)`` announces ``n`` episodes to drive, then
     ``on_progress(line, i, n)`` follows each finished one (``line["failed"]`` for a failure).
     Raises ``DriveError`` before writing anything when no argument is usable, the model cannot
-    drive or the folder holds another run."""
+    drive or the folder holds another run. ``reference_dir``: a ``planner:commanded`` DRIVE_DIR
+    of the same configuration whose episodes are the reference instead of driving the planner
+    again (an episode it lacks is driven as usual)."""
     from stylevla.dataset.build import _Stop, _stop_on_signals, parse_specs
     from stylevla.dataset.pool import Limits
     from stylevla.dataset.store import atomic_write_json
@@ -472,6 +535,9 @@ def drive(
         raise DriveError(str(exc)) from None
     if workers > 0 or executor == "ray":
         _release_worker()  # the workers build their own
+    references = {}
+    if reference_dir is not None and model != REFERENCE_MODEL:
+        references = load_references(reference_dir, config)
     old_meta = _check_meta(drive_dir, model, config)
     drive_dir.mkdir(parents=True, exist_ok=True)
     episodes_path = drive_dir / EPISODES_NAME
@@ -492,7 +558,11 @@ def drive(
             _append_line(
                 drive_dir / FAILURES_NAME, {"file": source, "reason": reason, "time": _now()}
             )
-        todo = [t for t in tasks if t.id not in done]
+        todo = [
+            dataclasses.replace(t, reference=references.get(t.id))
+            for t in tasks
+            if t.id not in done
+        ]
         summary.skipped_existing = len(tasks) - len(todo)
         started = _now()
         meta = {
@@ -501,6 +571,7 @@ def drive(
             "config": config.to_json(),
             "styles": list(styles),
             "scenarios": list(specs),
+            "reference_dir": None if reference_dir is None else str(reference_dir),
             "started": old_meta.get("started", started),
             "finished": None,
             "sessions": [
