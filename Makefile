@@ -5,8 +5,9 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 DEMO_DIR ?= data/demo
 
-# Debian packages: Mesa's EGL/GL for headless rendering (moderngl on llvmpipe).
-DEBIAN_PKGS := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri
+# Debian packages: Mesa's EGL/GL for headless rendering (moderngl on llvmpipe); Chromium and its
+# driver for the browser tests of stylevla view (Playwright is pointed at /usr/bin/chromium).
+DEBIAN_PKGS := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri chromium chromium-driver
 
 .PHONY: demo test bench lint format clean venv system-deps
 

@@ -888,6 +888,41 @@ def report(run_dirs, out) -> None:
 
 
 @main.command()
+@click.argument("folders_", metavar="FOLDER...", nargs=-1, required=True)
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Bind address (localhost unless told otherwise).",
+)
+@click.option("--port", type=click.IntRange(0, 65535), default=8050, show_default=True)
+def view(folders_, host, port) -> None:
+    """Look at datasets, exports, evaluation runs and drive runs in a local web page.
+
+    FOLDER...: DATA_DIR, EXPORT_DIR, RUN_DIR or DRIVE_DIR, any number; the export a run was
+    scored against and the dataset an export came from are opened with them. Read-only.
+    """
+    from stylevla import folders
+    from stylevla.extras import require
+
+    require("fastapi")  # the [serve] extra: one line saying so when it is missing
+    from stylevla.view.catalog import open_folders
+    from stylevla.view.server import serve
+
+    try:
+        catalog = open_folders(list(folders_))
+    except folders.FolderError as exc:
+        _fail(exc)
+    for f in catalog.folders.values():
+        via = f" (named by {catalog.folders[f.linked_from].name})" if f.linked_from else ""
+        console.print(f"{f.kind}: {f.path}{via}", soft_wrap=True, highlight=False)
+    for problem in catalog.problems:
+        err.print(f"note: {problem}", soft_wrap=True, highlight=False)
+    console.print(f"stylevla view on http://{host}:{port}/ (read-only; Ctrl+C stops it)")
+    serve(catalog, host, port)
+
+
+@main.command()
 @_config_option("YAML config, e.g. configs/train/qwen3vl_4b_bev.yaml.")
 @click.argument("overrides", nargs=-1)
 @click.option(
