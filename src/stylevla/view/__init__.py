@@ -12,7 +12,8 @@ answers with their numbers. One module per job:
   each cached by its files' (size, mtime) so a folder still being written is reread as it grows;
 - ``overlay``: ego-frame trajectories to BEV pixels by the renderer's own transform;
 - ``markdown``: the tables of a ``report.md``, sortable on the page;
-- ``paths``: the one check that a requested file lies inside an opened folder;
+- ``files``: the one check that a requested file lies inside an opened folder, and the cache
+  key and JSON read every reader uses;
 - ``server``: the FastAPI app (JSON API, the page's static files, folder files) and uvicorn.
 
 The page itself is ``static/index.html`` + ``app.js`` + ``app.css``: plain DOM code, no

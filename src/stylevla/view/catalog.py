@@ -5,7 +5,7 @@ for the four kinds the viewer shows (dataset, export, evaluation run, drive run)
 path is a ``FolderError`` with one line. A run is scored against the export its ``meta.json``
 names and an export was written from the dataset its ``export_meta.json`` names; those folders
 are opened too (*linked*) when they exist and are of that kind, so a run alone shows its
-frames, and they are the only other folders the server may read (``paths``). A relative link is
+frames, and they are the only other folders the server may read (``files``). A relative link is
 tried against the working directory, then against the folder's ancestors (``export`` records
 the path it was given). Folders get short ids (``d0``, ``e0``, ``r0``, ``c0``) that the page's
 URLs use instead of paths.
@@ -33,9 +33,8 @@ from stylevla import folders
 from stylevla.styles import STYLES
 from stylevla.view.dataset import DatasetReader
 from stylevla.view.export import ExportReader
+from stylevla.view.files import read_json, relative_to
 from stylevla.view.overlay import STYLE_COLOURS, bev_polyline
-from stylevla.view.paths import relative_to
-from stylevla.view.runs import RunReader, read_json
 
 #: The folder kinds the viewer shows, with their id prefix.
 SHOWN: dict[str, str] = {
@@ -131,17 +130,19 @@ class Folder:
 
 
 def _kind(path: Path) -> str:
-    """The kind of ``path`` among ``SHOWN`` (``FolderError`` with one line otherwise)."""
+    """The kind of ``path`` among ``SHOWN`` (``FolderError`` with one line otherwise). Only the
+    shown kinds' markers are checked on the way in (their modules are the readers' own); the
+    other kinds, whose modules can be heavy, only to name what a refused folder is."""
     if not path.exists():
         raise folders.FolderError(f"{path} does not exist")
     if not path.is_dir():
         raise folders.FolderError(f"{path} is a file, not a folder")
-    found = folders.kinds(path)
-    for kind in found:
-        if kind in SHOWN:
+    for kind in SHOWN:
+        if folders.is_kind(path, kind):
             return kind
+    found = folders.kinds(path)
     kinds = list(SHOWN)
-    shown = f"{', '.join(kinds[:-1])} or {kinds[-1]}" if len(kinds) > 1 else kinds[0]
+    shown = f"{', '.join(kinds[:-1])} or {kinds[-1]}"
     what = f"{'an' if found[0][0] in 'aeiou' else 'a'} {found[0]} folder" if found else (
         "an empty folder" if not any(path.iterdir()) else "a folder of no kind stylevla writes"
     )  # fmt: skip
@@ -197,6 +198,8 @@ class Catalog:
     def link(self) -> None:
         """Open the exports the runs name and the datasets the exports name (module
         docstring); give each run its reader."""
+        from stylevla.view.runs import RunReader  # loads the evaluation (scipy): runs only
+
         for f in [f for f in self.folders.values() if f.kind == folders.EVAL_RUN]:
             meta = read_json(f.path / "meta.json") or {}
             export = _find_link(meta.get("export_dir"), f.path, folders.EXPORT)
@@ -493,7 +496,7 @@ class Catalog:
     def run(self, fid: str) -> dict[str, Any]:
         """A run's header numbers, report tables, figures and per-sample table."""
         f = self.get(fid, folders.EVAL_RUN)
-        reader: RunReader = f.reader
+        reader = f.reader
         metrics = reader.metrics()
         data = reader.data()
         return {

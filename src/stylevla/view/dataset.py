@@ -15,7 +15,6 @@ per-rollout end reasons) and ``failures.jsonl`` are reread when they change. Not
 
 from __future__ import annotations
 
-import json
 import os
 import threading
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ import pyarrow.parquet as pq
 
 from stylevla.dataset.instance import INSTANCE_SCHEMA
 from stylevla.dataset.store import SHARD_SUFFIX, DatasetStore
+from stylevla.view.files import read_json, stat_key
 
 #: The columns read from every shard up front (flat, small).
 INDEX_COLUMNS: tuple[str, ...] = (
@@ -45,14 +45,6 @@ INDEX_COLUMNS: tuple[str, ...] = (
     "fpv_path",
 )
 _INDEX_SCHEMA = pa.schema([INSTANCE_SCHEMA.field(n) for n in INDEX_COLUMNS])
-
-
-def _stat_key(path: Path) -> tuple[int, int] | None:
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    return st.st_size, st.st_mtime_ns
 
 
 @dataclass
@@ -88,7 +80,7 @@ class DatasetReader:
         """The current index: shards added or changed since the last call are (re)read."""
         with self._lock:
             paths = {p.name: p for p in self.store.iter_shards()}
-            keys = {name: _stat_key(p) for name, p in paths.items()}
+            keys = {name: stat_key(p) for name, p in paths.items()}
             for gone in set(self._shards) - set(paths):
                 del self._shards[gone]
             stale = [n for n, k in keys.items() if k is not None and (
@@ -157,13 +149,9 @@ class DatasetReader:
     # ------------------------------------------------------------------ side files
     def manifest(self) -> dict[str, Any]:
         """``manifest.json`` (reread when it changes; ``{}`` while it does not parse)."""
-        key = _stat_key(self.store.manifest_path)
+        key = stat_key(self.store.manifest_path)
         if key != self._manifest[0]:
-            try:
-                data = json.loads(self.store.manifest_path.read_text(encoding="utf-8"))
-            except (OSError, ValueError):
-                data = {}
-            self._manifest = (key, data if isinstance(data, dict) else {})
+            self._manifest = (key, read_json(self.store.manifest_path))
         return self._manifest[1]
 
     def end_reasons(self) -> dict[str, dict[tuple[int, str], str]]:

@@ -26,17 +26,8 @@ from stylevla.drive.run import (
     read_episodes,
     read_meta,
 )
+from stylevla.view.files import OutsideError, read_json, resolve_under, stat_key
 from stylevla.view.markdown import markdown_tables
-from stylevla.view.paths import OutsideError, resolve_under
-from stylevla.view.runs import read_json
-
-
-def _stat_key(path: Path) -> tuple[int, int] | None:
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    return st.st_size, st.st_mtime_ns
 
 
 class DriveReader:
@@ -62,7 +53,7 @@ class DriveReader:
 
     def episodes(self) -> dict[str, dict[str, Any]]:
         """The finished episodes by id (reread when ``episodes.jsonl`` changes)."""
-        key = _stat_key(self.root / EPISODES_NAME)
+        key = stat_key(self.root / EPISODES_NAME)
         with self._lock:
             if key != self._cache[0]:
                 try:

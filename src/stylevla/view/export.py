@@ -20,14 +20,7 @@ from typing import Any
 from stylevla.export.llava import llava_path, read_export_meta, read_llava_split
 from stylevla.export.prompt_parse import strip_image_token
 from stylevla.export.splits import SPLITS
-
-
-def _stat_key(path: Path) -> tuple[int, int] | None:
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    return st.st_size, st.st_mtime_ns
+from stylevla.view.files import stat_key
 
 
 class ExportReader:
@@ -60,7 +53,7 @@ class ExportReader:
     def split(self, split: str) -> dict[str, dict[str, Any]]:
         """The records of ``split`` by id (``{}`` when the split file is missing or broken)."""
         path = llava_path(self.root, split)
-        key = _stat_key(path)
+        key = stat_key(path)
         with self._lock:
             cached = self._splits.get(split)
             if key is None:

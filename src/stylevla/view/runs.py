@@ -18,7 +18,6 @@ answers; the reason is in ``problems``. Nothing is written.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import threading
@@ -36,18 +35,11 @@ from stylevla.eval.run import META_NAME, PREDICTIONS_NAME
 from stylevla.eval.score import sample_scores
 from stylevla.export.llava import llava_path
 from stylevla.styles import STYLES
+from stylevla.view.files import read_json, stat_key
 from stylevla.view.markdown import markdown_tables
 
 #: Per-answer numbers, in table order.
 ANSWER_KEYS: tuple[str, ...] = ("score", *METRIC_KEYS)
-
-
-def _stat_key(path: Path) -> tuple[int, int] | None:
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    return st.st_size, st.st_mtime_ns
 
 
 def _num(x: Any) -> float | None:
@@ -57,15 +49,6 @@ def _num(x: Any) -> float | None:
     except (TypeError, ValueError):
         return None
     return v if math.isfinite(v) else None
-
-
-def read_json(path: Path) -> dict[str, Any]:
-    """A JSON object file, ``{}`` when missing, unreadable or not an object."""
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
 
 
 @dataclass
@@ -128,7 +111,7 @@ class RunReader:
         files = [self.root / PREDICTIONS_NAME, self.root / META_NAME, self.root / METRICS_NAME]
         if self.export_dir is not None:
             files.append(llava_path(self.export_dir, self.split))
-        key = tuple(_stat_key(p) for p in files)
+        key = tuple(stat_key(p) for p in files)
         with self._lock:
             if self._cache is None or self._cache[0] != key:
                 self._cache = (key, self._compute())

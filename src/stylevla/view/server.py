@@ -11,7 +11,7 @@ API for what it shows. Routes, all ``GET``:
   (``view.catalog``); ``/api/episode/{folder}/{id}/frame/{i}``: tick *i*'s animation frame as
   PNG (``view.drive``); an unknown id is a 404;
 - ``/files/{folder}/{path}``: a file inside an opened folder (renders, export images, figures),
-  through ``view.paths.resolve_under`` — a path outside the folder is a 404 whatever its
+  through ``view.files.resolve_under`` — a path outside the folder is a 404 whatever its
   spelling.
 
 It binds 127.0.0.1 unless told otherwise, and answers only requests whose ``Host`` is the
@@ -34,7 +34,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from stylevla import folders
 from stylevla.view.catalog import Catalog
-from stylevla.view.paths import OutsideError, resolve_under
+from stylevla.view.files import OutsideError, resolve_under
 
 #: The page's own files and their media types.
 STATIC: dict[str, str] = {

@@ -1,4 +1,4 @@
-"""Which files the viewer may read: paths below the folders it was opened on, nothing else.
+"""Which files the viewer may read, and the two ways it reads them.
 
 Design: every file the page asks for (a render, an export image, a run's figure, a closed-loop
 animation) is addressed as (folder id, path relative to that folder), never as a path of the
@@ -8,13 +8,18 @@ same way), and is a regular file; anything else — an absolute path, ``../`` in
 URL decoder turns into one, a NUL byte, a link that points out, a folder — is ``OutsideError``,
 which the server answers with 404 and the same message for every case (it says nothing about
 what exists outside). The check runs on the decoded path the server receives, so URL-encoded
-forms (``%2e%2e%2f``, ``%2f``) are covered by the same code. Nothing here writes.
+forms (``%2e%2e%2f``, ``%2f``) are covered by the same code. The readers cache what they
+read by ``stat_key`` (size, mtime) — a file rewritten atomically gets a new one — and read side
+files with ``read_json``, which takes a missing or half-written file as empty rather than
+failing the page. Nothing here writes.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+from typing import Any
 
 
 class OutsideError(LookupError):
@@ -47,3 +52,21 @@ def relative_to(root: str | os.PathLike[str], path: str | os.PathLike[str]) -> s
     if not target.is_relative_to(base):
         return None
     return target.relative_to(base).as_posix()
+
+
+def stat_key(path: str | os.PathLike[str]) -> tuple[int, int] | None:
+    """(size, mtime in ns) of a file, None if it is not there: what a cached read is keyed by."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return None
+    return st.st_size, st.st_mtime_ns
+
+
+def read_json(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """A JSON object file; ``{}`` when it is missing, unreadable or not an object."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
