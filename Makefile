@@ -54,6 +54,8 @@ demo: $(STAMP)
 	  $(DEMO_DIR)/runs/constant-acceleration $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/oracle \
 	  $(DEMO_DIR)/runs/rollout-style $(DEMO_DIR)/runs/tiny-vlm \
 	  $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/compact-heldout-commands --out $(DEMO_DIR)/report
+	@echo "look at the folders (then open http://127.0.0.1:8050/ in a browser; docs/view.md):"
+	@echo "  $(BIN)/stylevla view $(DEMO_DIR) $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/oracle $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/tiny-vlm"
 
 test: $(STAMP)
 	$(BIN)/pytest -q

@@ -115,6 +115,8 @@ def test_slider_and_style_toggles(page):
     page.uncheck(f"#style-toggles input[data-style={hidden}]")
     assert lines.count() == len(styles) - 1
     assert page.locator(f"#bev-overlay [data-style={hidden}]").count() == 0
+    assert page.locator(f"#speed-chart [data-style={hidden}]").count() == 0
+    assert page.locator("#speed-chart polyline.speed-future").count() == len(styles) - 1
     after = page.locator("#bev-frame").screenshot()
     assert before != after and _has_content(after)
     page.check(f"#style-toggles input[data-style={hidden}]")

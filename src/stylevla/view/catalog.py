@@ -198,9 +198,9 @@ class Catalog:
     def link(self) -> None:
         """Open the exports the runs name and the datasets the exports name (module
         docstring); give each run its reader."""
-        from stylevla.view.runs import RunReader  # loads the evaluation (scipy): runs only
-
         for f in [f for f in self.folders.values() if f.kind == folders.EVAL_RUN]:
+            from stylevla.view.runs import RunReader  # the evaluation (scipy): for runs only
+
             meta = read_json(f.path / "meta.json") or {}
             export = _find_link(meta.get("export_dir"), f.path, folders.EXPORT)
             if export is None:

@@ -73,6 +73,8 @@ class DatasetReader:
         self._index: DatasetIndex | None = None
         self._index_keys: tuple | None = None
         self._manifest: tuple[tuple[int, int] | None, dict[str, Any]] = (None, {})
+        self._reasons: tuple[tuple, dict[str, dict[tuple[int, str], str]]] | None = None
+        self._version = 0  # bumped whenever the index is rebuilt
         self._lock = threading.Lock()
 
     # ------------------------------------------------------------------ index
@@ -99,6 +101,7 @@ class DatasetReader:
                 problems = [f"{n}: {why}" for n, why in sorted(self._problems.items())]
                 self._index = DatasetIndex(table, problems)
                 self._index_keys = state
+                self._version += 1
             return self._index
 
     def _read_shards(self, paths: list[Path], keys: dict[str, tuple[int, int] | None]) -> None:
@@ -157,7 +160,11 @@ class DatasetReader:
     def end_reasons(self) -> dict[str, dict[tuple[int, str], str]]:
         """Per scenario id, the build's end reason of each (planning problem, style) rollout,
         from the manifest's episode entries (a manifest key is its shard's name)."""
-        table = self.index().table
+        index = self.index()
+        cache_key = (self._version, stat_key(self.store.manifest_path))
+        if self._reasons is not None and self._reasons[0] == cache_key:
+            return self._reasons[1]
+        table = index.table
         pairs = table.group_by(["shard", "scenario_id"]).aggregate([]).to_pylist()
         by_shard: dict[str, list[str]] = {}
         for p in pairs:
@@ -171,6 +178,7 @@ class DatasetReader:
                     if isinstance(ep, dict) and ep.get("end_reason"):
                         pp = int(ep.get("planning_problem_id") or 0)
                         out.setdefault(sid, {})[(pp, str(ep.get("style")))] = str(ep["end_reason"])
+        self._reasons = (cache_key, out)
         return out
 
     def failures(self) -> list[dict[str, Any]]:

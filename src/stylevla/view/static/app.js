@@ -106,7 +106,9 @@ function sortableTable(headers, rows, cls, initial) {
   }
   function render() {
     let sorted = rows.slice();
-    if (state) {
+    if (state && state.fn) {
+      sorted.sort(state.fn);
+    } else if (state) {
       sorted.sort((a, b) => {
         const x = key(a, state.col), y = key(b, state.col);
         if (x === null && y === null) return 0;
@@ -123,6 +125,7 @@ function sortableTable(headers, rows, cls, initial) {
     tbody.replaceChildren(...sorted.slice(0, table.limit || sorted.length));
   }
   table.sortBy = (col, dir) => { state = {col, dir}; render(); };
+  table.sortWith = (fn, col) => { state = {col, dir: "desc", fn}; render(); };
   table.render = render;
   render();
   return table;
@@ -285,7 +288,7 @@ function drawOverlay() {
   const svg = document.getElementById("bev-overlay");
   svg.replaceChildren();
   const ov = S.sample.overlay;
-  if (!ov) return;
+  if (!ov) { drawSpeeds(); return; }
   svg.setAttribute("viewBox", `0 0 ${ov.size[0]} ${ov.size[1]}`);
   const dashes = ["6 4", "2 3", "10 3 2 3", "1 2"];
   S.sample.runs.forEach((r, ri) => {
@@ -297,13 +300,65 @@ function drawOverlay() {
         "stroke-dasharray": dashes[ri % dashes.length], fill: "none", "stroke-width": 2}));
     }
   });
-  for (const style of S.info.styles) {
+  const order = S.info.styles.filter((st) => st !== S.sample.style).concat([S.sample.style]);  // own on top
+  for (const style of order) {
     const pts = ov.futures[style];
     if (!pts || S.hiddenStyles.has(style)) continue;
     const own = style === S.sample.style;
     svg.append(svgEl("polyline", {class: "future", "data-style": style, points: pts.map((p) => p.join(",")).join(" "),
       stroke: colour(style), fill: "none", "stroke-width": own ? 4 : 2.5, "stroke-linejoin": "round", opacity: 0.9}));
-    for (const p of pts.slice(1)) svg.append(svgEl("circle", {class: "future-dot", "data-style": style, cx: p[0], cy: p[1], r: 2.5, fill: colour(style)}));
+    for (const p of pts.slice(1)) {
+      svg.append(svgEl("circle", {class: "future-dot", "data-style": style, cx: p[0], cy: p[1], r: 3,
+                                  fill: colour(style), stroke: "#fff", "stroke-width": 0.8}));
+    }
+  }
+  drawSpeeds();
+}
+// Speed over the horizon of every shown future (solid) and answer (dashed): where the styles
+// differ most, and what the BEV's overlapping lines cannot show.
+function drawSpeeds() {
+  const svg = document.getElementById("speed-chart");
+  svg.replaceChildren();
+  const W = 480, H = 220, L = 40, R = 10, T = 12, B = 30;
+  const series = [];
+  for (const style of S.info.styles) {
+    const f = S.sample.futures[style];
+    if (f && !S.hiddenStyles.has(style)) series.push({style, states: f, cls: "speed-future", dash: null, width: style === S.sample.style ? 3 : 2});
+  }
+  const dashes = ["6 4", "2 3", "10 3 2 3", "1 2"];
+  S.sample.runs.forEach((r, ri) => {
+    if (S.hiddenRuns.has(r.run)) return;
+    for (const a of r.answers) {
+      if (a.states && !S.hiddenStyles.has(a.style)) series.push({style: a.style, states: a.states, cls: "speed-answer", dash: dashes[ri % dashes.length], width: 1.5, run: r.run});
+    }
+  });
+  const vs = series.flatMap((s) => s.states.map((x) => x[2])).filter((v) => Number.isFinite(v));
+  const n = Math.max(1, ...series.map((s) => s.states.length));
+  if (vs.length === 0) return;
+  let v0 = Math.min(...vs), v1 = Math.max(...vs);
+  if (v1 - v0 < 1) { v0 -= 0.5; v1 += 0.5; }
+  const x = (i) => L + (W - L - R) * (i + 1) / n, y = (v) => T + (H - T - B) * (1 - (v - v0) / (v1 - v0));
+  svg.append(svgEl("line", {x1: L, y1: H - B, x2: W - R, y2: H - B, stroke: "#999"}));
+  svg.append(svgEl("line", {x1: L, y1: T, x2: L, y2: H - B, stroke: "#999"}));
+  for (const v of [v0, (v0 + v1) / 2, v1]) {
+    const t = svgEl("text", {x: L - 4, y: y(v) + 4, "text-anchor": "end", "font-size": 10, fill: "#666"});
+    t.textContent = v.toFixed(1);
+    svg.append(t);
+  }
+  for (let i = 0; i < n; i++) {
+    const t = svgEl("text", {x: x(i), y: H - B + 14, "text-anchor": "middle", "font-size": 10, fill: "#666"});
+    t.textContent = ((i + 1) * 0.5).toFixed(1);
+    svg.append(t);
+  }
+  const lab = svgEl("text", {x: (L + W) / 2, y: H - 4, "text-anchor": "middle", "font-size": 10, fill: "#666"});
+  lab.textContent = "t (s) · v (m/s): planner futures solid, answers dashed";
+  svg.append(lab);
+  for (const s of series) {
+    const attrs = {class: s.cls, "data-style": s.style, fill: "none", stroke: colour(s.style), "stroke-width": s.width,
+                   points: s.states.map((st, i) => `${x(i)},${y(st[2])}`).join(" ")};
+    if (s.dash) attrs["stroke-dasharray"] = s.dash;
+    if (s.run) attrs["data-run"] = s.run;
+    svg.append(svgEl("polyline", attrs));
   }
 }
 function renderAnswers() {
@@ -367,7 +422,7 @@ function renderRun(run) {
   const cols = [{label: "sample", key: "id"}, {label: "style", key: "style"}, {label: "failure", key: "failure"},
                 ...METRIC_COLUMNS.map(([k, h]) => ({label: h, key: k})), {label: "cmd. disagreement (%)", key: "disagreement"}];
   const rows = run.samples.map((s) => {
-    const tr = el("tr", {class: "sample-row", "data-id": s.id, onclick: () => goToSample(s.id)},
+    const tr = el("tr", {class: "sample-row", "data-id": s.id, "data-failed": s.failure ? "1" : "0", onclick: () => goToSample(s.id)},
       el("td", {text: s.id}), el("td", {text: s.style || ""}), el("td", {text: s.failure || ""}),
       ...METRIC_COLUMNS.map(([k, , d]) => numCell(s[k], d, k)),
       el("td", {class: "num", "data-key": "disagreement", "data-value": s.disagreement === null ? "" : s.disagreement,
@@ -376,13 +431,20 @@ function renderRun(run) {
   });
   const adeCol = cols.findIndex((c) => c.key === "ade");
   const disCol = cols.findIndex((c) => c.key === "disagreement");
-  const table = sortableTable(cols, rows, "samples", {col: adeCol, dir: "desc"});
+  const table = sortableTable(cols, rows, "samples");
+  // worst by ADE: failed answers first (they have no ADE and are worse than any), then ADE down
+  const worstAde = () => table.sortWith((a, b) => {
+    const fa = a.dataset.failed === "1", fb = b.dataset.failed === "1";
+    if (fa !== fb) return fa ? -1 : 1;
+    const x = a.children[adeCol].dataset.value, y = b.children[adeCol].dataset.value;
+    return (y === "" ? -1 : Number(y)) - (x === "" ? -1 : Number(x));
+  }, adeCol);
   table.limit = LIMIT;
-  table.render();
+  worstAde();
   const more = el("button", {class: "more", text: `show all ${rows.length}`, onclick: () => { table.limit = 0; table.render(); more.remove(); }});
   add(div, el("h3", {text: `Samples (${rows.length}) — worst first; click one to open it`}),
       el("div", {class: "buttons"},
-         el("button", {class: "worst-ade", text: "worst by ADE", onclick: () => table.sortBy(adeCol, "desc")}),
+         el("button", {class: "worst-ade", text: "worst by ADE (failures first)", onclick: worstAde}),
          el("button", {class: "worst-disagreement", text: "worst by command disagreement", onclick: () => table.sortBy(disCol, "desc")})),
       table, rows.length > LIMIT ? more : null, reports);
   if (run.figures.length) {
