@@ -5,8 +5,9 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 DEMO_DIR ?= data/demo
 
-# Debian packages: Mesa's EGL/GL for headless rendering (moderngl on llvmpipe).
-DEBIAN_PKGS := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri
+# Debian packages: Mesa's EGL/GL for headless rendering (moderngl on llvmpipe); Chromium and its
+# driver for the browser tests of stylevla view (Playwright is pointed at /usr/bin/chromium).
+DEBIAN_PKGS := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri chromium chromium-driver
 
 .PHONY: demo test bench lint format clean venv system-deps
 
@@ -53,6 +54,8 @@ demo: $(STAMP)
 	  $(DEMO_DIR)/runs/constant-acceleration $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/oracle \
 	  $(DEMO_DIR)/runs/rollout-style $(DEMO_DIR)/runs/tiny-vlm \
 	  $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/compact-heldout-commands --out $(DEMO_DIR)/report
+	@echo "look at the folders (then open http://127.0.0.1:8050/ in a browser; docs/view.md):"
+	@echo "  $(BIN)/stylevla view $(DEMO_DIR) $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/oracle $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/tiny-vlm"
 
 test: $(STAMP)
 	$(BIN)/pytest -q
