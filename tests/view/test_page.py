@@ -11,8 +11,8 @@ import shutil
 import numpy as np
 import pytest
 from PIL import Image
-from stylevla.drive.run import read_episodes
 
+from stylevla.drive.run import read_episodes
 from stylevla.view.catalog import open_folders
 from stylevla.view.server import create_app
 
