@@ -75,12 +75,18 @@ def roads(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def synthetic(tmp_path_factory):
-    """The first synthetic scenario (straight road with every obstacle class)."""
+def synthetic_set(tmp_path_factory):
+    """The first six synthetic scenarios of seed 0 (between them every obstacle class)."""
     from stylevla.scenarios.synth import write_synthetic
 
-    (path,) = write_synthetic(1, 0, tmp_path_factory.mktemp("bev_synth"))
-    return load_episodes(path)[0][0]
+    paths = write_synthetic(6, 0, tmp_path_factory.mktemp("bev_synth"))
+    return [load_episodes(path)[0][0] for path in paths]
+
+
+@pytest.fixture(scope="module")
+def synthetic(synthetic_set):
+    """The first synthetic scenario (a straight road with traffic)."""
+    return synthetic_set[0]
 
 
 def ego_at(episode, fwd: float, step: int = 0, v: float = 10.0) -> EgoState:
@@ -359,18 +365,21 @@ def test_stop_line_and_traffic_light_states():
 # -- dynamic content --------------------------------------------------------------------------
 
 
-def test_class_colours_for_every_class_present(synthetic):
-    tab = synthetic.obstacles
+def test_class_colours_for_every_class_present(synthetic_set):
     t = 0
-    present = tab.present(t)
-    classes = {obstacle_class(tab.types[k], bool(tab.static[k])): k for k in present}
+    classes: dict[str, tuple] = {}
+    for episode in synthetic_set:
+        tab = episode.obstacles
+        for k in tab.present(t):
+            classes.setdefault(obstacle_class(tab.types[k], bool(tab.static[k])), (episode, k))
     assert {"car", "truck", "bus", "bicycle", "pedestrian", "static"} <= set(classes)
-    for cls, k in classes.items():
+    for cls, (episode, k) in classes.items():
+        tab = episode.obstacles
         # put the ego 12 m beside the obstacle, so nothing else of the scene decides the test
         pos = np.array([tab.x[k, t], tab.y[k, t]])
         h = float(tab.heading[k, t])
         ego = EgoState(t, *(pos + rot(h, 0.0, 12.0)), h, 5.0)
-        img = render_bev(scene_from_state(synthetic, ego))
+        img = render_bev(scene_from_state(episode, ego))
         m = mask(img, CLASS_COLORS[cls])
         # the exact colour fills the inside of the outline: a good part of the footprint
         area = (math.pi / 4 if cls == "pedestrian" else 1.0) * tab.length[k] * tab.width[k]
