@@ -87,38 +87,6 @@ class Folder:
     reader: Any
     linked_from: str | None = None
 
-    # ------------------------------------------------------------------ drive runs
-    def drive(self, fid: str) -> dict[str, Any]:
-        """A drive run's report tables and its episode list."""
-        f = self.get(fid, folders.DRIVE)
-        episodes = f.reader.episodes()
-        problems = []
-        if not f.reader.metrics():
-            problems.append("no metrics.json yet: the run is still going or was stopped")
-        return {
-            "id": f.id,
-            "name": f.name,
-            "model": f.reader.model,
-            "tables": f.reader.report_tables(),
-            "episodes": [f.reader.summary(ep) for _, ep in sorted(episodes.items())],
-            "problems": problems,
-        }
-
-    def episode(self, fid: str, episode_id: str) -> dict[str, Any]:
-        """One episode line of a drive run, with its animation's frame count and URLs."""
-        f = self.get(fid, folders.DRIVE)
-        ep = f.reader.episodes().get(episode_id)
-        if ep is None:
-            raise KeyError(episode_id)
-        anim = f.reader.animation_path(ep)
-        return {
-            **ep,
-            "drive": f.id,
-            "frames": f.reader.frame_count(ep),
-            "frame_url": f"/api/episode/{f.id}/{episode_id}/frame",
-            "animation_url": self.file_url(f, anim) if anim else None,
-        }
-
     def describe(self) -> dict[str, Any]:
         return {
             "id": self.id,
