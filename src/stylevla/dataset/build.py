@@ -39,9 +39,9 @@ from stylevla.dataset.pool import (
     TRACEBACK_CHARS,
     Limits,
     TaskFailed,
+    run_on_ray,
     run_supervised,
 )
-from stylevla.extras import require
 from stylevla.styles import STYLES
 
 SYNTHETIC_PREFIX = "synthetic:"
@@ -522,51 +522,19 @@ def _run_ray(
     limits: Limits,
     stop: _Stop,
 ) -> Iterator[ScenarioOutcome]:
-    """Ray tasks, at most ``workers`` at a time, with the wall-clock limit counted from
-    submission (a task past it is cancelled); memory is left to Ray's own memory monitor."""
-    ray = require("ray")  # the [ray] extra
-
-    started_here = not ray.is_initialized()
-    if started_here:
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(num_cpus=1, max_retries=0)(_run_scenario_ray)
-    pending: dict = {}
-    try:
-        queue = list(reversed(tasks))
-        started: dict = {}
-        while queue or pending:
-            while queue and len(pending) < max(1, workers):
-                t = queue.pop()
-                ref = remote.remote(t, config, data_dir)
-                pending[ref] = t
-                started[ref] = time.monotonic()
-            done, _ = ray.wait(list(pending), num_returns=1, timeout=0.2)
-            if stop():
-                return
-            for ref in done:
-                task = pending.pop(ref)
-                try:
-                    yield ray.get(ref)
-                except Exception as exc:
-                    yield _failed(task, f"ray task failed: {exc!r}")
-            if limits.time_s is not None:
-                for ref, task in list(pending.items()):
-                    if time.monotonic() - started[ref] > limits.time_s:
-                        ray.cancel(ref, force=True)
-                        pending.pop(ref)
-                        yield _failed(
-                            task,
-                            f"killed: exceeded the time limit of {limits.time_s:g} s per scenario",
-                        )
-    finally:
-        for ref in pending:
-            with contextlib.suppress(Exception):
-                ray.cancel(ref, force=True)
-        if started_here:
-            ray.shutdown()
+    """The scenarios as Ray tasks (``pool.run_on_ray``: the time limit counted from submission,
+    memory left to Ray's own monitor)."""
+    for task, outcome, reason in run_on_ray(
+        _run_scenario_ray,
+        tasks,
+        (config, data_dir),
+        workers=workers,
+        address=address,
+        time_s=limits.time_s,
+        should_stop=stop,
+        unit="scenario",
+    ):
+        yield outcome if reason is None else _failed(task, reason)
 
 
 # ------------------------------------------------------------------ the build

@@ -1,4 +1,4 @@
-"""Supervised worker processes: a wall-clock limit and a memory cap per task, and a clean stop.
+"""Supervised worker processes (and Ray tasks): a wall-clock limit and a memory cap per task, and a clean stop.
 
 Design: ``concurrent.futures`` cannot kill one task of a pool (killing a worker breaks the whole
 pool), so the parent runs its own workers. Each is a spawned process that reads tasks from a pipe,
@@ -14,6 +14,10 @@ returns: results not yet yielded are dropped, so a caller has recorded exactly w
 Memory is polled, not limited by the kernel (``RLIMIT_AS`` counts reserved address space, which
 numpy and thread arenas make several times the resident size): a worker may overshoot the cap by
 what it allocates in one polling interval.
+
+``run_on_ray`` is the same contract on Ray (``build`` and ``drive`` with ``--executor ray``): at
+most ``workers`` tasks in flight, the time limit counted from submission (a task past it is
+cancelled), failures yielded with their reason, a stop cancels what is pending.
 """
 
 from __future__ import annotations
@@ -249,3 +253,66 @@ def _over_limit(w: _Worker, limits: Limits) -> str | None:
                 f"{format_bytes(limits.memory_bytes)}"
             )
     return None
+
+
+def run_on_ray(
+    fn: Callable[..., Any],
+    tasks: list[Any],
+    args: tuple[Any, ...],
+    *,
+    workers: int,
+    address: str | None,
+    time_s: float | None,
+    should_stop: Callable[[], bool],
+    unit: str,
+) -> Iterator[tuple[Any, Any, str | None]]:
+    """``fn(task, *args)`` as Ray tasks, at most ``workers`` at a time: yields ``(task, result,
+    None)`` or, for a task that raised or ran past ``time_s`` seconds counted from submission
+    (it is cancelled), ``(task, None, reason)`` (``unit`` names a task in the reason). Ray on
+    ``address``, else a local instance of ``workers`` CPUs started and shut down here; memory is
+    left to Ray's own memory monitor. Returns at once when ``should_stop()`` turns true, cancelling
+    what is pending, as ``run_supervised`` does. The one Ray executor of ``build`` and ``drive``."""
+    from stylevla.extras import require
+
+    ray = require("ray")  # the [ray] extra
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+    pending: dict[Any, Any] = {}
+    started: dict[Any, float] = {}
+    try:
+        queue = list(reversed(tasks))
+        while queue or pending:
+            while queue and len(pending) < max(1, workers):
+                task = queue.pop()
+                ref = remote.remote(task, *args)
+                pending[ref], started[ref] = task, time.monotonic()
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_S)
+            if should_stop():
+                return
+            for ref in done:
+                task = pending.pop(ref)
+                try:
+                    yield task, ray.get(ref), None
+                except Exception as exc:
+                    yield task, None, f"ray task failed: {exc!r}"[:500]
+            if time_s is not None:
+                for ref, task in list(pending.items()):
+                    if time.monotonic() - started[ref] > time_s:
+                        ray.cancel(ref, force=True)
+                        pending.pop(ref)
+                        yield (
+                            task,
+                            None,
+                            f"killed: exceeded the time limit of {time_s:g} s per {unit}",
+                        )
+    finally:
+        for ref in pending:
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
+        if started_here:
+            ray.shutdown()

@@ -418,52 +418,20 @@ def _run_local(tasks, spec, workers, limits, stop) -> Iterator[dict[str, Any]]:
 
 
 def _run_ray(tasks, spec, workers, address, limits, stop) -> Iterator[dict[str, Any]]:
-    """Ray tasks, at most ``workers`` at a time; the time limit counted from submission."""
-    import contextlib
+    """The episodes as Ray tasks (``pool.run_on_ray``: the time limit counted from submission)."""
+    from stylevla.dataset.pool import run_on_ray
 
-    from stylevla.extras import require
-
-    ray = require("ray")
-    started_here = not ray.is_initialized()
-    if started_here:
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(num_cpus=1, max_retries=0)(_task_or_reason)
-    pending: dict = {}
-    started: dict = {}
-    try:
-        queue = list(reversed(tasks))
-        while queue or pending:
-            while queue and len(pending) < max(1, workers):
-                t = queue.pop()
-                ref = remote.remote(t, spec)
-                pending[ref], started[ref] = t, time.monotonic()
-            done, _ = ray.wait(list(pending), num_returns=1, timeout=0.2)
-            if stop():
-                return
-            for ref in done:
-                task = pending.pop(ref)
-                try:
-                    yield ray.get(ref)
-                except Exception as exc:
-                    yield {"id": task.id, "failed": f"ray task failed: {exc!r}"[:500]}
-            if limits.time_s is not None:
-                for ref, task in list(pending.items()):
-                    if time.monotonic() - started[ref] > limits.time_s:
-                        ray.cancel(ref, force=True)
-                        pending.pop(ref)
-                        yield {
-                            "id": task.id,
-                            "failed": f"killed: exceeded the time limit of {limits.time_s:g} s per episode",
-                        }
-    finally:
-        for ref in pending:
-            with contextlib.suppress(Exception):
-                ray.cancel(ref, force=True)
-        if started_here:
-            ray.shutdown()
+    for task, result, reason in run_on_ray(
+        _task_or_reason,
+        tasks,
+        (spec,),
+        workers=workers,
+        address=address,
+        time_s=limits.time_s,
+        should_stop=stop,
+        unit="episode",
+    ):
+        yield result if reason is None else {"id": task.id, "failed": reason}
 
 
 # ------------------------------------------------------------------ the run
