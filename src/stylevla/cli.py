@@ -496,7 +496,7 @@ def review(data_dir: Path, scenario_id: str) -> None:
     "--ratios",
     default="0.8,0.1,0.1",
     show_default=True,
-    help="train,val,test shares of the maps (or scenarios, see --split-by).",
+    help="train,val,test shares of the instances, whole maps (or scenarios, see --split-by) at a time.",
 )
 @click.option(
     "--split-by",

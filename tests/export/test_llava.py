@@ -124,6 +124,14 @@ def test_only_kept_and_rendered_instances_unless_include_all(export_data, bev_ex
     assert any(export_data.rows[i]["kept"] is None for i in all_ids)
     assert any(export_data.rows[i]["kept"] is False for i in all_ids)
     assert everything["counts"]["not_kept"] == 0
+    # the same split for both selections: the split weighs every instance, exported or not
+    metas = [
+        json.loads((d / META_NAME).read_text(encoding="utf-8")) for d in (out, tmp_path / "all")
+    ]
+    kept_split, all_split = (
+        {sid: sp for sp, sids in m["scenarios"].items() for sid in sids} for m in metas
+    )
+    assert kept_split and all(all_split[sid] == sp for sid, sp in kept_split.items())
 
 
 def test_rejected_instances_and_scenarios_are_dropped(export_data, tmp_path):

@@ -153,3 +153,53 @@ def test_source_report_gives_each_source_per_split():
     assert sum(v["samples"] for v in sind.values()) == 6
     assert sum(v["maps"] for v in sind.values()) == 1  # one map, one split
     assert sum(v["share"] for v in report["other"].values()) == pytest.approx(1.0)
+
+
+# -- weighted by instances -------------------------------------------------------------------
+# Real maps' sizes: a few MONA-like maps of thousands of instances, many small ones (the corpus
+# so far: 285 training samples of 3,684 when the ratios were shares of maps).
+SIZED = {
+    **{f"DEU_MONA{i}-1_1_T-1": 1500 + 300 * i for i in range(4)},
+    **{f"BEL_Small{i}-1_1_T-1": 20 + 7 * i for i in range(40)},
+    **{f"DEU_Mid{i}-1_{k}_T-1": 150 for i in range(6) for k in range(3)},
+}
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_weighted_splits_hold_the_ratios_of_instances_whole_maps_at_a_time(seed):
+    from stylevla.export.splits import split_by_map
+    from stylevla.scenarios.origin import map_id
+
+    total = sum(SIZED.values())
+    weighted = split_by_map(SIZED, seed=seed, weights=SIZED)
+    share = {sp: sum(n for sid, n in SIZED.items() if weighted[sid] == sp) / total for sp in SPLITS}
+    assert share["train"] == pytest.approx(0.8, abs=0.05)
+    assert share["val"] == pytest.approx(0.1, abs=0.05) and share["test"] == pytest.approx(
+        0.1, abs=0.05
+    )
+    maps: dict[str, set[str]] = {}
+    for sid, sp in weighted.items():
+        maps.setdefault(map_id(sid), set()).add(sp)
+    assert all(len(v) == 1 for v in maps.values())
+    # shares of maps put a big map wherever the permutation says: far from the ratios for some seed
+    if seed == 0:
+        worst = max(
+            abs(
+                sum(n for sid, n in SIZED.items() if split_by_map(SIZED, seed=s)[sid] == "train")
+                / total
+                - 0.8
+            )
+            for s in range(6)
+        )
+        assert worst > 0.1
+
+
+def test_weighted_split_still_depends_on_the_seed_and_fills_every_split():
+    from stylevla.export.splits import split_by_scenario
+
+    a = split_by_scenario(SIZED, seed=1, weights=SIZED)
+    assert a != split_by_scenario(SIZED, seed=2, weights=SIZED)
+    assert a == split_by_scenario(list(reversed(SIZED)), seed=1, weights=SIZED)
+    # three groups, one of them nearly everything: each split still gets one
+    three = {"a": 1000, "b": 1, "c": 1}
+    assert set(split_by_scenario(three, weights=three).values()) == set(SPLITS)

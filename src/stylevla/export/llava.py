@@ -11,8 +11,9 @@ Design:
 - the human turn is ``<image>\\n`` + the view's prompt (``prompts``), the gpt turn is
   ``answer.format_answer`` of the future truncated to the horizon;
 - splits are by map by default, by scenario on request (``splits.split_scenarios``; a map's
-  scenarios share their roads), with each traffic source's spread over the splits in
-  ``export_meta.json``; the style command of an instance comes from
+  scenarios share their roads), the ratios shares of the dataset's instances (whole maps at a
+  time; every instance counts, exported or not, so every export of a dataset splits it the same
+  way), with each traffic source's spread over the splits in ``export_meta.json``; the style command of an instance comes from
   ``prompts.command_rng(seed, instance_id)``, so it does not depend on what else is exported;
 - ambiguous samples (``dataset.ambiguity``: the style's future within ``ambiguity_tol`` m ADE of
   every other style's from the same state, so the command changes nothing) are dropped from the
@@ -527,10 +528,13 @@ def export_dataset(
     _check_rows_horizon(selected, horizon)
 
     sel_rows = [row for row, _ in selected]
-    synthetic = {r["scenario_id"] for r in sel_rows if r.get("source") == "synthetic"}
-    assignment = split_scenarios(
-        [r["scenario_id"] for r in sel_rows], split_by, ratios, seed, synthetic
-    )
+    # the split weighs every instance of the dataset (not only the exported ones), so exports
+    # with other selections put each map in the same split (splits module docstring)
+    synthetic = {r["scenario_id"] for r in rows if r.get("source") == "synthetic"}
+    per_scenario = Counter(r["scenario_id"] for r in rows)
+    every = split_scenarios(list(per_scenario), split_by, ratios, seed, synthetic, per_scenario)
+    assignment = {r["scenario_id"]: every[r["scenario_id"]] for r in sel_rows}
+    synthetic &= set(assignment)
     samples = [
         _sample(row, view, horizon, seed, assignment[row["scenario_id"]], template, held_out_eval)
         for row in sel_rows

@@ -5,10 +5,21 @@ steps, all five styles from the same states), so whole scenarios go to one split
 test set would measure memorisation. Scenarios of one map (``scenarios.origin.map_id``:
 ``DEU_Flensburg-1`` for ``DEU_Flensburg-1_3_T-1``) share their roads, so by default whole maps
 go to one split and no map is in two (a test on a seen road measures the road, not the model);
-synthetic scenarios are their own maps. The assignment is a seeded permutation of the sorted
-unique groups (maps or scenario ids) cut at the ratio boundaries, so it depends only on the set
-of ids and the seed, not on the order in which rows are read; the ratios are shares of groups,
-and the report gives what they hold in samples.
+synthetic scenarios are their own maps.
+
+Without weights the assignment is a seeded permutation of the sorted unique groups (maps or
+scenario ids) cut at the ratio boundaries: the ratios are shares of groups. Real maps differ in
+size by three orders of magnitude (a MONA map holds thousands of instances, a Scenario Factory
+map tens), so shares of maps can leave the training split with a tenth of the data: the export
+passes each scenario's instance count as its weight, and the ratios become shares of instances,
+whole groups at a time (``balance_groups``: groups heavier than a quarter of the smallest
+split's target go first, heaviest first, each to the split furthest below its target; the rest
+follow in the seeded order, the same way, so the seed still varies the split). The export weighs
+every instance of the dataset, not only the exported ones, so an export with ``--all`` or
+without the ambiguity filter puts every map in the same split as the default export (no map of
+one export's test split is in another's training split). Either way the result depends only on
+the ids, their weights and the seed, not on the order in which rows are read; the report gives
+what the splits hold in samples.
 """
 
 from __future__ import annotations
@@ -74,28 +85,76 @@ def split_sizes(n: int, ratios: Sequence[float] = (0.8, 0.1, 0.1)) -> tuple[int,
     return tuple(sizes)  # type: ignore[return-value]
 
 
+def balance_groups(
+    names: Sequence[str], weight: Mapping[str, float], ratios: Sequence[float]
+) -> dict[str, str]:
+    """Assign each of ``names`` (in the given, seeded order) to a split so that the splits'
+    summed ``weight`` approaches ``ratios`` of the total: groups heavier than a quarter of the
+    smallest positive target first, heaviest first (ties in the given order), then the others in
+    the given order, each to the split with the largest shortfall from its target (ties: train,
+    val, test). With at least as many groups as positive ratios no such split stays empty (the
+    lightest group of the split with the most groups moves to an empty one)."""
+    parts = check_ratios(ratios)
+    positive = [i for i in range(3) if parts[i] > 0]
+    total = sum(max(0.0, float(weight[n])) for n in names) or 1.0
+    target = [p * total for p in parts]
+    big = 0.25 * min(target[i] for i in positive)
+    rank = {n: k for k, n in enumerate(names)}
+    heavy = sorted((n for n in names if weight[n] > big), key=lambda n: (-weight[n], rank[n]))
+    light = [n for n in names if weight[n] <= big]
+    filled = [0.0, 0.0, 0.0]
+    members: list[list[str]] = [[], [], []]
+    for n in heavy + light:
+        i = max(positive, key=lambda i: (target[i] - filled[i], -i))
+        filled[i] += max(0.0, float(weight[n]))
+        members[i].append(n)
+    if len(names) >= len(positive):
+        for i in positive:
+            if not members[i]:
+                donor = max(positive, key=lambda j: (len(members[j]), -j))
+                moved = min(members[donor], key=lambda n: (weight[n], rank[n]))
+                members[donor].remove(moved)
+                members[i].append(moved)
+    return {n: SPLITS[i] for i in range(3) for n in members[i]}
+
+
 def split_by_group(
-    groups: Mapping[str, str], ratios: Sequence[float] = (0.8, 0.1, 0.1), seed: int = 0
+    groups: Mapping[str, str],
+    ratios: Sequence[float] = (0.8, 0.1, 0.1),
+    seed: int = 0,
+    weights: Mapping[str, float] | None = None,
 ) -> dict[str, str]:
     """Map each key of ``groups`` (a scenario id) to ``"train"``, ``"val"`` or ``"test"``,
-    whole groups at a time: the sorted unique groups are permuted with
-    ``numpy.random.default_rng(seed)`` and cut into ``split_sizes(n_groups, ratios)`` pieces.
-    So no group is in two splits and every split with a positive ratio is non-empty when there
-    are at least 3 groups (fewer: see ``split_sizes``). The result is ordered by key."""
+    whole groups at a time, so no group is in two splits. The sorted unique groups are permuted
+    with ``numpy.random.default_rng(seed)``; without ``weights`` they are cut into
+    ``split_sizes(n_groups, ratios)`` pieces (ratios are shares of groups; every split with a
+    positive ratio is non-empty when there are at least 3 groups, fewer: see ``split_sizes``);
+    with ``weights`` (per key, e.g. instances per scenario; a group weighs the sum of its keys)
+    ``balance_groups`` makes the ratios shares of weight. The result is ordered by key."""
     names = sorted(set(groups.values()))
-    sizes = split_sizes(len(names), ratios)
     order = np.random.default_rng(seed).permutation(len(names))
-    labels = [name for name, size in zip(SPLITS, sizes, strict=True) for _ in range(size)]
-    of_group = {names[int(j)]: labels[k] for k, j in enumerate(order)}
+    permuted = [names[int(j)] for j in order]
+    if weights is None or len(names) < 3:
+        sizes = split_sizes(len(names), ratios)
+        labels = [name for name, size in zip(SPLITS, sizes, strict=True) for _ in range(size)]
+        of_group = dict(zip(permuted, labels, strict=True))
+    else:
+        weight = dict.fromkeys(names, 0.0)
+        for key, group in groups.items():
+            weight[group] += float(weights.get(key, 0.0))
+        of_group = balance_groups(permuted, weight, ratios)
     return {key: of_group[groups[key]] for key in sorted(groups)}
 
 
 def split_by_scenario(
-    scenario_ids: Iterable[str], ratios: Sequence[float] = (0.8, 0.1, 0.1), seed: int = 0
+    scenario_ids: Iterable[str],
+    ratios: Sequence[float] = (0.8, 0.1, 0.1),
+    seed: int = 0,
+    weights: Mapping[str, float] | None = None,
 ) -> dict[str, str]:
     """Map each unique scenario id to ``"train"``, ``"val"`` or ``"test"`` (each scenario its own
     group of ``split_by_group``)."""
-    return split_by_group({sid: sid for sid in scenario_ids}, ratios, seed)
+    return split_by_group({sid: sid for sid in scenario_ids}, ratios, seed, weights)
 
 
 def split_by_map(
@@ -103,13 +162,14 @@ def split_by_map(
     ratios: Sequence[float] = (0.8, 0.1, 0.1),
     seed: int = 0,
     synthetic: Iterable[str] = (),
+    weights: Mapping[str, float] | None = None,
 ) -> dict[str, str]:
     """Map each unique scenario id to a split, every scenario of a map
     (``scenarios.origin.map_id``) to the same one; the ids in ``synthetic`` are maps of their
-    own. The ratios are shares of maps."""
+    own. The ratios are shares of maps, or of ``weights`` (per scenario id) when given."""
     own = set(synthetic)
     return split_by_group(
-        {sid: map_id(sid, synthetic=sid in own) for sid in scenario_ids}, ratios, seed
+        {sid: map_id(sid, synthetic=sid in own) for sid in scenario_ids}, ratios, seed, weights
     )
 
 
@@ -119,12 +179,13 @@ def split_scenarios(
     ratios: Sequence[float] = (0.8, 0.1, 0.1),
     seed: int = 0,
     synthetic: Iterable[str] = (),
+    weights: Mapping[str, float] | None = None,
 ) -> dict[str, str]:
     """``split_by_map`` or ``split_by_scenario`` by ``by`` (one of ``SPLIT_BY``)."""
     if by == "map":
-        return split_by_map(scenario_ids, ratios, seed, synthetic)
+        return split_by_map(scenario_ids, ratios, seed, synthetic, weights)
     if by == "scenario":
-        return split_by_scenario(scenario_ids, ratios, seed)
+        return split_by_scenario(scenario_ids, ratios, seed, weights)
     raise ValueError(f"split_by must be one of {', '.join(SPLIT_BY)}, got {by!r}")
 
 
