@@ -80,6 +80,7 @@ def main() -> None:
         "execute": [],
     }
     planner_ticks: list[float] = []
+    threads_seen: set[int] = set()
     episodes = 0
     t0 = time.perf_counter()
     for path in files:
@@ -91,6 +92,7 @@ def main() -> None:
             views = Views(episode)
             for style in styles:
                 result = drive_episode(episode, compact, style, config, views)
+                threads_seen.add(torch.get_num_threads())
                 episodes += 1
                 for tick in result.ticks[1:]:  # the first tick warms caches (map, command)
                     timing = tick["timing"]
@@ -105,7 +107,9 @@ def main() -> None:
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "machine": platform.processor() or platform.machine(),
         "python": platform.python_version(),
-        "torch_threads": torch.get_num_threads(),
+        # torch's threads after each compact episode (the planner ticks between them must not
+        # change it: drive/planner_runner.py)
+        "torch_threads": sorted(threads_seen),
         "model": "trained" if args.run else "random weights, default size",
         "episodes": episodes,
         "ticks": len(phases["tick"]),

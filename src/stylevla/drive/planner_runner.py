@@ -11,10 +11,14 @@ reads the ego state and the style directly, not the prompt or the image (it is t
 PDM-Closed reads the map), and predicts the other road users by their log (reactive agents that
 leave their log are planned around where the log has them). A step without a collision-free
 candidate is a failed answer (``no_plan``), after which the ego keeps its previous plan. One
-planner per episode, built on its first tick.
+planner per episode, built on its first tick. frenetix resets the OpenMP thread count torch reads
+(to 4 on a 2-core machine) while it plans; the policy sets torch's count back after each plan, so
+a compact model driven after the planner reference in the same worker keeps its threads.
 """
 
 from __future__ import annotations
+
+import sys
 
 import numpy as np
 
@@ -65,7 +69,11 @@ class PlannerPolicy:
         if self._planner is None:
             raise RuntimeError("start_episode was not called")
         style = tick.style if self.style == COMMANDED else self.style
+        torch = sys.modules.get("torch")  # only if something in this process uses it
+        threads = None if torch is None else torch.get_num_threads()
         result = self._planner.plan(tick.state, (style,))
+        if threads is not None and torch.get_num_threads() != threads:
+            torch.set_num_threads(threads)
         traj = result.trajectories[style]
         if traj is None:
             return TickAnswer("", failure=f"no_plan ({result.end_reason() or 'collision'})")
