@@ -440,6 +440,16 @@ def render(data_dir: Path, views, backend, workers, carla_host, carla_port) -> N
         except Exception as exc:  # e.g. no CARLA server: a clear one-line message
             if type(exc).__name__ in {"CarlaUnavailable", "ValueError"}:
                 _fail(exc)
+            if type(exc).__name__ == "FolderInUse":
+                from rich.markup import escape
+
+                err.print(
+                    f"[red]error:[/] {escape(str(exc))}",
+                    emoji=False,
+                    highlight=False,
+                    soft_wrap=True,
+                )
+                sys.exit(1)
             raise
     for view in view_tuple:
         rejected = {r: n for (v, r), n in summary.rejected.items() if v == view}

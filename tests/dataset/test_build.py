@@ -378,3 +378,45 @@ def test_sigint_stops_a_build_running_in_the_background(tmp_path, roads):
     assert workers and not [p for p in workers if _running(p)]
     _recorded_exactly(out)
     assert 0 < len(list((out / "instances").glob("*.parquet"))) < len(files)
+
+
+def test_render_refuses_a_folder_a_build_is_writing(tmp_path, roads):
+    """render and build both rewrite the shards: a render while a build holds the folder stops
+    with one line (exit 1) and writes nothing (it overwrote the build's frame paths before)."""
+    from stylevla.dataset.build import BuildConfig, build_dataset
+    from stylevla.dataset.store import BUILD_LOCK_NAME, build_lock
+
+    out = tmp_path / "data"
+    build_dataset([str(roads[0])], out, BuildConfig(samples=100, occlusion=False), workers=0)
+    with build_lock(out):  # as a running build holds it
+        assert (out / BUILD_LOCK_NAME).read_text().split() == [str(os.getpid()), "build"]
+        render = subprocess.run(
+            [sys.executable, "-m", "stylevla", "render", str(out), "--views", "bev"],
+            capture_output=True,
+            text=True,
+        )
+    assert render.returncode == 1, render.stderr
+    assert render.stderr.strip() == (
+        f"error: {out} is in use by another build (pid {os.getpid()}); wait for it to finish "
+        "or choose another --out"
+    )
+    assert not (out / "renders").exists()
+    # once the build is gone the render runs, and holds the folder itself
+    assert (
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "stylevla",
+                "render",
+                str(out),
+                "--views",
+                "bev",
+                "--workers",
+                "0",
+            ],
+            capture_output=True,
+        ).returncode
+        == 0
+    )
+    assert (out / "renders" / "quality.json").is_file()

@@ -127,11 +127,13 @@ class FolderInUse(RuntimeError):
 
 
 @contextlib.contextmanager
-def build_lock(data_dir: str | os.PathLike[str]) -> Iterator[None]:
-    """Hold the exclusive build lock of ``data_dir`` (created if missing) or raise ``FolderInUse``.
+def build_lock(data_dir: str | os.PathLike[str], holder: str = "build") -> Iterator[None]:
+    """Hold the exclusive lock of ``data_dir`` (created if missing) or raise ``FolderInUse``.
 
-    The lock is an ``fcntl`` lock, so it is released when the holder exits in any way (also
-    SIGKILL); the pid written into the file only serves the message.
+    ``build`` and ``render`` both rewrite the folder's shards, so both hold it (``holder`` names
+    the command in the other one's message). The lock is an ``fcntl`` lock, so it is released
+    when the holder exits in any way (also SIGKILL); the pid and command written into the file
+    only serve the message.
     """
     data_dir = Path(data_dir)
     data_dir.mkdir(parents=True, exist_ok=True)
@@ -142,14 +144,14 @@ def build_lock(data_dir: str | os.PathLike[str]) -> Iterator[None]:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             fh.seek(0)
-            holder = fh.read().strip() or "unknown"
+            pid, _, other = fh.read().strip().partition(" ")
             raise FolderInUse(
-                f"{data_dir} is in use by another build (pid {holder}); wait for it to finish "
-                "or choose another --out"
+                f"{data_dir} is in use by another {other or 'build'} (pid {pid or 'unknown'}); "
+                "wait for it to finish or choose another --out"
             ) from None
         fh.seek(0)
         fh.truncate()
-        fh.write(f"{os.getpid()}\n")
+        fh.write(f"{os.getpid()} {holder}\n")
         fh.flush()
         try:
             yield

@@ -175,10 +175,23 @@ def render_dataset(
     on_progress: Callable[[ShardOutcome, int, int], None] | None = None,
 ) -> RenderSummary:
     """Render every done shard of ``data_dir``; writes ``renders/quality.json`` with the counts.
-    ``ValueError`` (before anything is written) when it has no planned instances."""
+    ``ValueError`` (before anything is written) when it has no planned instances;
+    ``store.FolderInUse`` when a build or another render holds the folder (both rewrite its
+    shards: the one that came second would overwrite the other's frame paths)."""
+    from stylevla.dataset.store import build_lock
+
+    with build_lock(data_dir, holder="render"):
+        return _render_dataset(Path(data_dir), config, workers, on_progress)
+
+
+def _render_dataset(
+    data_dir: Path,
+    config: RenderConfig,
+    workers: int,
+    on_progress: Callable[[ShardOutcome, int, int], None] | None,
+) -> RenderSummary:
     from stylevla.dataset.store import DatasetStore, atomic_write_json
 
-    data_dir = Path(data_dir)
     store = DatasetStore(data_dir)
     manifest = store.load_manifest()
     tasks = [
