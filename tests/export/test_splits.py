@@ -203,3 +203,25 @@ def test_weighted_split_still_depends_on_the_seed_and_fills_every_split():
     # three groups, one of them nearly everything: each split still gets one
     three = {"a": 1000, "b": 1, "c": 1}
     assert set(split_by_scenario(three, weights=three).values()) == set(SPLITS)
+
+
+def test_a_split_left_without_exported_scenarios_gets_a_whole_map():
+    """The split is made over the whole dataset; on a tiny one the test split can hold only
+    scenarios of which nothing is exported. The lightest map of the fullest split moves there."""
+    from stylevla.export.splits import fill_empty_splits, group_of
+
+    exported = {
+        "A-1_1_T-1": "train",
+        "A-1_2_T-1": "train",
+        "B-1_1_T-1": "train",
+        "C-1_1_T-1": "val",
+    }
+    groups = group_of(exported, "map")
+    weights = {"A-1_1_T-1": 50, "A-1_2_T-1": 50, "B-1_1_T-1": 5, "C-1_1_T-1": 20}
+    filled = fill_empty_splits(exported, groups, (0.8, 0.1, 0.1), weights)
+    assert filled == {**exported, "B-1_1_T-1": "test"}  # B (weight 5) moved, A's two together
+    assert fill_empty_splits(filled, groups, (0.8, 0.1, 0.1), weights) == filled  # none empty
+    two_maps = {"A-1_1_T-1": "train", "B-1_1_T-1": "train"}
+    assert (
+        fill_empty_splits(two_maps, group_of(two_maps, "map"), (0.8, 0.1, 0.1), weights) == two_maps
+    )

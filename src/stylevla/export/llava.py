@@ -71,6 +71,8 @@ from stylevla.export.splits import (
     SPLIT_BY,
     SPLITS,
     check_ratios,
+    fill_empty_splits,
+    group_of,
     source_report,
     split_report,
     split_scenarios,
@@ -533,7 +535,12 @@ def export_dataset(
     synthetic = {r["scenario_id"] for r in rows if r.get("source") == "synthetic"}
     per_scenario = Counter(r["scenario_id"] for r in rows)
     every = split_scenarios(list(per_scenario), split_by, ratios, seed, synthetic, per_scenario)
-    assignment = {r["scenario_id"]: every[r["scenario_id"]] for r in sel_rows}
+    assignment = fill_empty_splits(
+        {r["scenario_id"]: every[r["scenario_id"]] for r in sel_rows},
+        group_of(per_scenario, split_by, synthetic),
+        ratios,
+        per_scenario,
+    )
     synthetic &= set(assignment)
     samples = [
         _sample(row, view, horizon, seed, assignment[row["scenario_id"]], template, held_out_eval)

@@ -173,6 +173,45 @@ def split_by_map(
     )
 
 
+def group_of(scenario_ids: Iterable[str], by: str, synthetic: Iterable[str] = ()) -> dict[str, str]:
+    """What each scenario id is kept together with under ``by``: its map (synthetic ids are maps
+    of their own) or itself."""
+    own = set(synthetic)
+    if by == "map":
+        return {sid: map_id(sid, synthetic=sid in own) for sid in scenario_ids}
+    return {sid: sid for sid in scenario_ids}
+
+
+def fill_empty_splits(
+    assignment: Mapping[str, str],
+    groups: Mapping[str, str],
+    ratios: Sequence[float],
+    weights: Mapping[str, float],
+) -> dict[str, str]:
+    """``assignment`` (scenario id -> split, of the exported scenarios only) with every split of a
+    positive ratio holding at least one group when there are enough groups: the split is made
+    over the whole dataset, so on a tiny one a split can hold only scenarios of which nothing is
+    exported. The lightest group of the split with the most groups moves into the empty one
+    (whole groups, so no map is in two splits). Unchanged whenever no split is empty, which is
+    every dataset of more than a handful of maps."""
+    parts = check_ratios(ratios)
+    positive = [SPLITS[i] for i in range(3) if parts[i] > 0]
+    split_of: dict[str, str] = {groups[sid]: sp for sid, sp in assignment.items()}
+    weight: Counter = Counter()
+    for sid in assignment:
+        weight[groups[sid]] += float(weights.get(sid, 0.0))
+    if len(split_of) < len(positive):
+        return dict(assignment)
+    for sp in positive:
+        if sp in split_of.values():
+            continue
+        count = Counter(split_of.values())
+        donor = max(positive, key=lambda s: (count[s], -positive.index(s)))
+        moved = min((g for g, s in split_of.items() if s == donor), key=lambda g: (weight[g], g))
+        split_of[moved] = sp
+    return {sid: split_of[groups[sid]] for sid in sorted(assignment)}
+
+
 def split_scenarios(
     scenario_ids: Iterable[str],
     by: str = "map",
