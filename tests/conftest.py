@@ -94,35 +94,39 @@ def write_straight_road(
         network.add_traffic_sign(sign, set(range(1, lanes + 1)))
     scenario.add_objects(network)
     n = int(round(8.0 / dt))
-    if with_obstacle:
-        lead_v = 0.5 * ego_v
-        states = []
-        for i in range(1, n + 1):
-            p = rot([40.0 + lead_v * i * dt], [0.0])[0]
-            states.append(
-                CustomState(
-                    time_step=i, position=p, orientation=heading, velocity=lead_v, acceleration=0.0
-                )
+
+    def moving_car(obstacle_id: int, x0: float, v: float) -> DynamicObstacle:
+        """A car along the road's axis from ``x0`` at a constant ``v`` for the recorded 8 s."""
+        states = [
+            CustomState(
+                time_step=i,
+                position=rot([x0 + v * i * dt], [0.0])[0],
+                orientation=heading,
+                velocity=v,
+                acceleration=0.0,
             )
+            for i in range(1, n + 1)
+        ]
         init = InitialState(
             time_step=0,
-            position=rot([40.0], [0.0])[0],
+            position=rot([x0], [0.0])[0],
             orientation=heading,
-            velocity=lead_v,
+            velocity=v,
             acceleration=0.0,
             yaw_rate=0.0,
             slip_angle=0.0,
         )
         shape = Rectangle(4.5, 1.8)
-        scenario.add_objects(
-            DynamicObstacle(
-                100,
-                ObstacleType.CAR,
-                shape,
-                init,
-                TrajectoryPrediction(Trajectory(1, states), shape),
-            )
+        return DynamicObstacle(
+            obstacle_id,
+            ObstacleType.CAR,
+            shape,
+            init,
+            TrajectoryPrediction(Trajectory(1, states), shape),
         )
+
+    if with_obstacle:
+        scenario.add_objects(moving_car(100, 40.0, 0.5 * ego_v))
     if parked_at is not None:
         scenario.add_objects(
             StaticObstacle(
@@ -133,36 +137,7 @@ def write_straight_road(
             )
         )
     if follower_gap is not None:
-        x0 = 5.0 - follower_gap
-        states = [
-            CustomState(
-                time_step=i,
-                position=rot([x0 + ego_v * i * dt], [0.0])[0],
-                orientation=heading,
-                velocity=ego_v,
-                acceleration=0.0,
-            )
-            for i in range(1, n + 1)
-        ]
-        init = InitialState(
-            time_step=0,
-            position=rot([x0], [0.0])[0],
-            orientation=heading,
-            velocity=ego_v,
-            acceleration=0.0,
-            yaw_rate=0.0,
-            slip_angle=0.0,
-        )
-        shape = Rectangle(4.5, 1.8)
-        scenario.add_objects(
-            DynamicObstacle(
-                101,
-                ObstacleType.CAR,
-                shape,
-                init,
-                TrajectoryPrediction(Trajectory(1, states), shape),
-            )
-        )
+        scenario.add_objects(moving_car(101, 5.0 - follower_gap, ego_v))
     problems = []
     for j in range(n_problems):
         init = InitialState(

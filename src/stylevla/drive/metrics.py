@@ -286,21 +286,7 @@ def clearances(
         if len(near) == 0:
             continue
         ego = box_polygon(x, y, h, ego_length, ego_width)
-        polys = []
-        for k in near:
-            oid = int(table.ids[k])
-            if oid in table.polygons:
-                polys.append(shapely.Polygon(table.polygons[oid]))
-            else:
-                polys.append(
-                    box_polygon(
-                        table.x[k, t],
-                        table.y[k, t],
-                        table.heading[k, t],
-                        table.length[k],
-                        table.width[k],
-                    )
-                )
+        polys = [table.outline(int(k), t) for k in near]
         out[i] = float(shapely.distance(ego, np.array(polys, dtype=object)).min())
     return out
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -103,19 +103,29 @@ def balance_groups(
     heavy = sorted((n for n in names if weight[n] > big), key=lambda n: (-weight[n], rank[n]))
     light = [n for n in names if weight[n] <= big]
     filled = [0.0, 0.0, 0.0]
-    members: list[list[str]] = [[], [], []]
+    split_of: dict[str, str] = {}
     for n in heavy + light:
         i = max(positive, key=lambda i: (target[i] - filled[i], -i))
         filled[i] += max(0.0, float(weight[n]))
-        members[i].append(n)
-    if len(names) >= len(positive):
-        for i in positive:
-            if not members[i]:
-                donor = max(positive, key=lambda j: (len(members[j]), -j))
-                moved = min(members[donor], key=lambda n: (weight[n], rank[n]))
-                members[donor].remove(moved)
-                members[i].append(moved)
-    return {n: SPLITS[i] for i in range(3) for n in members[i]}
+        split_of[n] = SPLITS[i]
+    return _fill_empty(split_of, [SPLITS[i] for i in positive], lambda n: (weight[n], rank[n]))
+
+
+def _fill_empty(
+    split_of: dict[str, str], positive: Sequence[str], lightness: Callable[[str], Any]
+) -> dict[str, str]:
+    """``split_of`` (group -> split) with each split of ``positive`` holding a group when there
+    are at least as many groups: the lightest group (smallest ``lightness``) of the split with
+    the most groups (ties: train, val, test) moves into an empty one."""
+    if len(split_of) < len(positive):
+        return split_of
+    for sp in positive:
+        if sp in split_of.values():
+            continue
+        count = Counter(split_of.values())
+        donor = max(positive, key=lambda s: (count[s], -positive.index(s)))
+        split_of[min((g for g, s in split_of.items() if s == donor), key=lightness)] = sp
+    return split_of
 
 
 def split_by_group(
@@ -200,15 +210,7 @@ def fill_empty_splits(
     weight: Counter = Counter()
     for sid in assignment:
         weight[groups[sid]] += float(weights.get(sid, 0.0))
-    if len(split_of) < len(positive):
-        return dict(assignment)
-    for sp in positive:
-        if sp in split_of.values():
-            continue
-        count = Counter(split_of.values())
-        donor = max(positive, key=lambda s: (count[s], -positive.index(s)))
-        moved = min((g for g, s in split_of.items() if s == donor), key=lambda g: (weight[g], g))
-        split_of[moved] = sp
+    split_of = _fill_empty(split_of, positive, lambda g: (weight[g], g))
     return {sid: split_of[groups[sid]] for sid in sorted(assignment)}
 
 

@@ -137,6 +137,15 @@ class ObstacleTable:
             return np.zeros(0, dtype=int)
         return np.flatnonzero(np.isfinite(self.x[:, step]))
 
+    def outline(self, k: int, step: int) -> shapely.Polygon:
+        """Row ``k``'s outline at ``step``: its static polygon exactly, else its rectangle."""
+        oid = int(self.ids[k])
+        if oid in self.polygons:
+            return shapely.Polygon(self.polygons[oid])
+        return box_polygon(
+            self.x[k, step], self.y[k, step], self.heading[k, step], self.length[k], self.width[k]
+        )
+
     def footprints(
         self, step: int, near: tuple[float, float, float] | None = None
     ) -> tuple[np.ndarray, list[shapely.Polygon]]:
@@ -153,21 +162,7 @@ class ObstacleTable:
             if self.polygons:  # static polygons are not centred on their position: keep them
                 keep |= np.array([int(self.ids[k]) in self.polygons for k in rows], dtype=bool)
             rows = rows[keep]
-        out = []
-        for k in rows:
-            oid = int(self.ids[k])
-            if oid in self.polygons:
-                out.append(shapely.Polygon(self.polygons[oid]))
-            else:
-                out.append(
-                    box_polygon(
-                        self.x[k, step],
-                        self.y[k, step],
-                        self.heading[k, step],
-                        self.length[k],
-                        self.width[k],
-                    )
-                )
+        out = [self.outline(int(k), step) for k in rows]
         if near is not None:
             ego = shapely.Point(near[0], near[1])
             keep = [i for i, poly in enumerate(out) if poly.distance(ego) < near[2]]
