@@ -191,3 +191,42 @@ def test_plot_helpers(export_dir):
     assert col[0] == pytest.approx(223.5) and row[0] == pytest.approx(223.5 - 224.0)
     prompt = next(c["value"] for c in recs[0]["conversations"] if c["from"] == "human")
     assert goal_from_prompt(prompt) is not None
+
+
+def test_per_source_blocks_follow_the_exports_scenario_sources(runs, export_dir, tmp_path):
+    import shutil
+
+    from stylevla.eval.report import source_md
+    from stylevla.export.llava import META_NAME
+
+    m = evaluate_run(runs["cv"], figures=False)
+    assert set(m["per_source"]) == {"synthetic"}  # the fixture's rows say source synthetic
+    assert m["per_source"]["synthetic"]["n_samples"] == m["counts"]["samples"]
+    # the same export with its scenarios from two sources: perfect on one, failing on the other
+    export = tmp_path / "export"
+    shutil.copytree(export_dir, export)
+    meta = json.loads((export / META_NAME).read_text())
+    ids = sorted(meta["scenario_sources"])
+    meta["scenario_sources"] = {sid: ("highD" if k % 2 else "MONA") for k, sid in enumerate(ids)}
+    (export / META_NAME).write_text(json.dumps(meta))
+    source_of = meta["scenario_sources"]
+    run = write_run(
+        tmp_path / "run",
+        export,
+        "half-by-source",
+        lambda i, r: _gt(r) if source_of[r["meta"]["scenario_id"]] == "highD" else None,
+    )
+    m = evaluate_run(run, figures=False)
+    blocks = m["per_source"]
+    assert set(blocks) == {"highD", "MONA"}
+    assert blocks["highD"]["score"] == pytest.approx(1.0, abs=0.01)
+    assert blocks["MONA"]["score"] == 0.0 and blocks["MONA"]["generation_rate"] == 0.0
+    assert sum(b["n_samples"] for b in blocks.values()) == m["counts"]["samples"]
+    report = (run / "report.md").read_text()
+    assert "## Per traffic source" in report and "| half-by-source | highD |" in report
+    # an export written before scenario sources: no per-source blocks, and the report says why
+    del meta["scenario_sources"]
+    (export / META_NAME).write_text(json.dumps(meta))
+    m = evaluate_run(run, figures=False)
+    assert m["per_source"] == {}
+    assert "re-export" in source_md(["x"], [m])

@@ -291,7 +291,10 @@ def test_llamafactory_dataset_info_references_existing_files(bev_export):
 def test_meta_records_settings_counts_and_style_balance(bev_export):
     out, summary = bev_export
     meta = json.loads((out / META_NAME).read_text(encoding="utf-8"))
-    assert {k: v for k, v in meta.items() if k not in ("scenarios", "template")} == summary
+    hidden = ("scenarios", "template", "scenario_sources")
+    assert {k: v for k, v in meta.items() if k not in hidden} == summary
+    exported = set().union(*(set(v) for v in meta["scenarios"].values()))
+    assert set(meta["scenario_sources"]) == exported  # every exported scenario's source
     assert meta["template"]["goal_header"] == "Goal Region:"
     assert summary["settings"]["view"] == "bev" and summary["settings"]["horizon"] == 3.0
     report = summary["split_report"]

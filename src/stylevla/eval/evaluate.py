@@ -46,7 +46,7 @@ from stylevla.eval.report import run_names, write_comparison, write_run_report
 from stylevla.eval.run import META_NAME, PREDICTIONS_NAME, read_prediction_file
 from stylevla.eval.samples import load_samples
 from stylevla.eval.score import mean_score, sample_scores, table_score
-from stylevla.export.llava import STYLE_FILTERS_NAME, read_llava_split
+from stylevla.export.llava import STYLE_FILTERS_NAME, read_export_meta, read_llava_split
 from stylevla.styles import STYLES
 
 METRICS_NAME = "metrics.json"
@@ -78,6 +78,17 @@ def _ground_truth(rec: dict[str, Any], horizon: float | None) -> np.ndarray:
     if not res.ok:
         raise ValueError(f"sample {rec['id']}: ground-truth answer does not parse ({res.detail})")
     return np.array(res.states)
+
+
+def sample_sources(
+    export_dir: str | os.PathLike[str], records: Sequence[dict[str, Any]]
+) -> list[str] | None:
+    """The traffic source of each record's scenario (``export_meta.json``'s
+    ``scenario_sources``, written by ``export``), or None for an export written without them."""
+    sources = read_export_meta(export_dir).get("scenario_sources")
+    if not sources:
+        return None
+    return [str(sources.get(str(r.get("meta", {}).get("scenario_id")), "unknown")) for r in records]
 
 
 def load_run(
@@ -140,6 +151,7 @@ def load_run(
         "records": records,
         "ids": ids,
         "styles": [str(r.get("meta", {}).get("style") or r.get("style")) for r in records],
+        "sources": sample_sources(export_dir, records),
         "gt": gt,
         "pred": pred,
         "valid": valid,
@@ -272,6 +284,14 @@ def compute_metrics(
     ):
         m = styles == s
         per_style[s] = _block({k: v[m] for k, v in per_sample.items()}, valid[m], run["seconds"][m])
+    per_source = {}
+    if run.get("sources") is not None:  # traffic sources, the most samples first
+        sources = np.asarray(run["sources"], dtype=object)
+        for src, _ in Counter(run["sources"]).most_common():
+            m = sources == src
+            per_source[src] = _block(
+                {k: v[m] for k, v in per_sample.items()}, valid[m], run["seconds"][m]
+            )
     secs = run["seconds"][~np.isnan(run["seconds"])]
     timing = {
         "mean_s": float(secs.mean()) if secs.size else float("nan"),
@@ -300,6 +320,7 @@ def compute_metrics(
         },
         "overall": overall,
         "per_style": per_style,
+        "per_source": per_source,
         "timing": timing,
         "notes": {
             "generated": "ade, fde, kce, mae_v, mae_heading, psr, mr: means over generated samples",

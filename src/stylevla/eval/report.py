@@ -305,6 +305,44 @@ def _md_table(rows: Sequence[tuple[str, Mapping[str, Any]]], first: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _source_cells(block: Mapping[str, Any] | None) -> list[str]:
+    if not block:
+        return ["–"] * 5
+    n = block.get("n_samples")
+    return [
+        "–" if n is None else str(int(n)),
+        _fmt("score", "{:.3f}", block.get("score")),
+        _fmt("psr", "{:.1f}", block.get("psr_all")),
+        _fmt("mr", "{:.1f}", block.get("mr_all")),
+        _fmt("ade", "{:.2f}", block.get("ade")),
+    ]
+
+
+def source_md(names: Sequence[str], all_metrics: Sequence[Mapping[str, Any]]) -> str:
+    """Per traffic source (``metrics["per_source"]``, from the export's scenario sources):
+    samples, Score, PSR, MR and ADE of each run; the sources of the first run that has them,
+    in its order (most samples first)."""
+    sources: list[str] = []
+    for m in all_metrics:
+        for src in m.get("per_source") or {}:
+            if src not in sources:
+                sources.append(src)
+    if not sources:
+        return (
+            "No traffic sources: the export was written without `scenario_sources` in "
+            "`export_meta.json` (re-export to get them).\n"
+        )
+    lines = [
+        "| model | source | samples | Score | PSR (%) | MR (%) | ADE (m) |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for src in sources:
+        for name, m in zip(names, all_metrics, strict=True):
+            cells = _source_cells((m.get("per_source") or {}).get(src))
+            lines.append("| " + " | ".join([name, src, *cells]) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _confusion_md(adh: Mapping[str, Any]) -> str:
     part = adh.get("model") or {}
     styles = part.get("styles") or []
@@ -393,6 +431,8 @@ def run_report_markdown(metrics: Mapping[str, Any]) -> str:
             [(s, table_row(metrics, b)) for s, b in (metrics.get("per_style") or {}).items()],
             "style",
         ),
+        "## Per traffic source\n",
+        source_md([str(metrics.get("model"))], [metrics]),
         "## Failures\n",
         "\n".join(f"- `{k}`: {v}" for k, v in (c.get("failures") or {}).items()) or "none",
         "",
@@ -466,6 +506,8 @@ def write_comparison(
         FORM_NOTES,
         f"> {PAPER_NOTE}\n",
         _compare_response_md(names, all_metrics),
+        "## Per traffic source\n",
+        source_md(names, all_metrics),
     ]
     if fig_paths:
         text.append("## Figures\n")

@@ -596,6 +596,7 @@ def export_dataset(
         "by_style": {st: sum(1 for s in extra if s["style"] == st) for st in STYLES},
     }
     counts.update({split: len(by_split[split]) for split in SPLITS})
+    scenario_sources = _traffic_sources(store, kept_rows)
     summary: dict[str, Any] = {
         "settings": {
             "data_dir": str(data_dir),
@@ -613,9 +614,8 @@ def export_dataset(
         },
         "counts": counts,
         "split_report": split_report(kept_rows, assignment, synthetic),
-        "source_report": source_report(
-            kept_rows, assignment, _traffic_sources(store, kept_rows), synthetic
-        ),
+        "source_report": source_report(kept_rows, assignment, scenario_sources, synthetic),
+        "scenario_sources": scenario_sources,  # per-source metrics of the evaluation
         "scenarios": {
             split: sorted(sid for sid, name in assignment.items() if name == split)
             for split in SPLITS
@@ -629,7 +629,9 @@ def export_dataset(
         "template": template.to_dict(),
     }
     atomic_write_json(out_dir / META_NAME, summary)
-    return {k: v for k, v in summary.items() if k not in ("scenarios", "template")}
+    return {
+        k: v for k, v in summary.items() if k not in ("scenarios", "template", "scenario_sources")
+    }
 
 
 def _traffic_sources(store: DatasetStore, rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:

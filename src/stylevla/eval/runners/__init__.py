@@ -32,7 +32,7 @@ RUNNER_USAGE: dict[str, str] = {
     "oracle, rollout-style)",
     "openai": "openai:NAME --base-url URL (any OpenAI-compatible server)",
     "hf": "hf:PATH[:ADAPTER] (a local transformers VLM, optionally with a LoRA adapter)",
-    "compact": "compact:RUN_DIR (a trained compact VLA)",
+    "compact": "compact:RUN_DIR (a trained compact VLA) or compact:pretrained (the shipped one)",
 }
 
 
@@ -52,7 +52,8 @@ def make_runner(
       backoff, rate_limit, top_p, seed, system;
     - ``hf:PATH[:ADAPTER]`` a local transformers VLM, optionally with a peft LoRA adapter;
       ``settings``: max_new_tokens, device, dtype;
-    - ``compact:RUN_DIR`` a trained compact VLA (``stylevla.compact``); ``settings``: threads.
+    - ``compact:RUN_DIR`` a trained compact VLA (``stylevla.compact``), ``compact:pretrained``
+      the one shipped in the package (its model card beside it); ``settings``: threads.
 
     Settings a runner does not know are an error (``TypeError``)."""
     prefix, sep, rest = spec.partition(":")
