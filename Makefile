@@ -50,10 +50,13 @@ demo: $(STAMP)
 	  --out $(DEMO_DIR)/runs/compact
 	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev_heldout --split test --model compact:$(DEMO_DIR)/train_compact \
 	  --out $(DEMO_DIR)/runs/compact-heldout-commands
+	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev --split test --model compact:pretrained \
+	  --out $(DEMO_DIR)/runs/compact-pretrained
 	$(BIN)/stylevla report $(DEMO_DIR)/runs/ground-truth $(DEMO_DIR)/runs/constant-velocity \
 	  $(DEMO_DIR)/runs/constant-acceleration $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/oracle \
 	  $(DEMO_DIR)/runs/rollout-style $(DEMO_DIR)/runs/tiny-vlm \
-	  $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/compact-heldout-commands --out $(DEMO_DIR)/report
+	  $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/compact-heldout-commands \
+	  $(DEMO_DIR)/runs/compact-pretrained --out $(DEMO_DIR)/report
 	@echo "look at the folders (then open http://127.0.0.1:8050/ in a browser; docs/view.md):"
 	@echo "  $(BIN)/stylevla view $(DEMO_DIR) $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/oracle $(DEMO_DIR)/runs/compact $(DEMO_DIR)/runs/tiny-vlm"
 

@@ -26,6 +26,7 @@ import torch
 
 from stylevla.compact.data import encode_inputs, image_array, load_image
 from stylevla.compact.model import CompactVLA
+from stylevla.compact.pretrained import resolve_model_path
 from stylevla.compact.text import TEXT_DIM
 from stylevla.compact.train import load_model, load_model_template, predict_physical
 from stylevla.eval.runners.base import Runner, RunnerContext, decode_data_url, last_user_turn
@@ -146,5 +147,8 @@ def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., t
 
 
 def from_spec(name: str, context: RunnerContext, **settings: Any) -> CompactRunner:
-    """``compact:RUN_DIR`` for the runner registry (``eval.runners``)."""
-    return CompactRunner(name, **settings)
+    """``compact:RUN_DIR`` or ``compact:pretrained`` (the shipped model) for the runner
+    registry (``eval.runners``)."""
+    runner = CompactRunner(resolve_model_path(name), **settings)
+    runner.name = f"compact:{name}"  # the spec as asked (reports say compact:pretrained)
+    return runner

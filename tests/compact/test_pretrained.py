@@ -1,0 +1,51 @@
+"""The shipped compact model: ``compact:pretrained`` loads from the package, answers the prompts
+of a real export as valid trajectories, and carries a model card with its measured results."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from stylevla.compact.pretrained import (
+    MODEL_CARD_NAME,
+    PRETRAINED_SPEC,
+    pretrained_dir,
+    resolve_model_path,
+)
+from stylevla.eval.runners import make_runner
+from stylevla.eval.samples import load_samples
+from stylevla.export.answer import parse_answer_strict
+
+
+def test_the_shipped_model_is_in_the_package_with_its_card():
+    folder = pretrained_dir()
+    assert resolve_model_path(PRETRAINED_SPEC) == folder
+    card = (folder / MODEL_CARD_NAME).read_text()
+    for must in ("held-out maps", "Score", "CTRA", "split", "compact_bev.yaml"):
+        assert must in card, must
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 20 * 2**20  # "a few MB"
+    config = json.loads((folder / "model_config.json").read_text())
+    assert config["image_size"] > 0
+
+
+def test_other_compact_names_stay_paths(tmp_path):
+    assert resolve_model_path(str(tmp_path)) == tmp_path
+
+
+def test_compact_pretrained_answers_a_real_export(compact_export):
+    runner = make_runner(f"compact:{PRETRAINED_SPEC}", threads=1)
+    assert runner.name == "compact:pretrained"
+    samples = load_samples(compact_export, "test")[:8]
+    assert samples
+    for sample in samples:
+        states = parse_answer_strict(runner.predict(sample))
+        assert states.shape[0] == 6 and states.shape[1] == 5
+
+
+def test_a_missing_model_folder_is_a_clear_error(monkeypatch, tmp_path):
+    import stylevla.compact.pretrained as pretrained
+
+    monkeypatch.setattr(pretrained, "PRETRAINED_NAME", "no_such_model")
+    with pytest.raises(FileNotFoundError, match="missing from this installation"):
+        pretrained.pretrained_dir()
