@@ -5,9 +5,10 @@ from __future__ import annotations
 import json
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
-from stylevla.dataset.instance import INSTANCE_SCHEMA
+from stylevla.dataset.instance import FULL_SCHEMA, INSTANCE_SCHEMA
 from stylevla.dataset.store import (
     DatasetStore,
     atomic_write_bytes,
@@ -62,8 +63,11 @@ def test_write_shard_roundtrip_and_deterministic_bytes(tmp_path, row_factory):
     assert other.read_bytes() == first
     assert store.has_shard("s1") and not store.has_shard("s2")
     table = store.read_instances()
-    assert table.schema == INSTANCE_SCHEMA
-    assert table.to_pylist() == pa.Table.from_pylist(rows, schema=INSTANCE_SCHEMA).to_pylist()
+    # readers get the optional recovery columns too, filled in (the shard has none)
+    assert table.schema == FULL_SCHEMA
+    assert pq.read_schema(path).names == INSTANCE_SCHEMA.names
+    expected = pa.Table.from_pylist(rows, schema=INSTANCE_SCHEMA).to_pylist()
+    assert table.to_pylist() == [{**r, "recovery": False, "recovery_seed": None} for r in expected]
     assert sorted(p.name for p in store.instances_dir.iterdir()) == ["s1.parquet"]
 
 

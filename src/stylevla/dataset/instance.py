@@ -9,6 +9,12 @@ Layouts (all in the ego frame of the instance: origin at the ego centre, x along
   t = 0.5 ... H s (2 Hz);
 - ``agents``: up to 10 structs, nearest first;
 - ``features``: ``FEATURE_NAMES`` of the chosen trajectory (paper, Stage 2).
+
+Optional columns (``OPTIONAL_SCHEMA``): ``recovery`` (the row comes from a recovery rollout,
+``planner.recovery``) and ``recovery_seed`` (that rollout's seed). A shard carries them only when
+one of its rows is a recovery row (``store.table_to_parquet_bytes`` leaves them out otherwise), so
+datasets built without recovery rollouts are byte-identical to those of earlier versions; readers
+get ``recovery`` false and ``recovery_seed`` null where a shard has no such column.
 """
 
 from __future__ import annotations
@@ -84,6 +90,17 @@ INSTANCE_SCHEMA = pa.schema(
 )
 
 
-def make_instance_id(scenario_id: str, planning_problem_id: int, style: str, step: int) -> str:
-    """``{scenario_id}__{planning_problem_id}__{style}__{step:04d}`` (unique, file-name safe)."""
-    return f"{scenario_id}__{planning_problem_id}__{style}__{step:04d}"
+#: Columns only recovery datasets write (module docstring), with the value a reader fills in.
+OPTIONAL_SCHEMA = pa.schema([("recovery", pa.bool_()), ("recovery_seed", pa.int64())])
+OPTIONAL_DEFAULTS = {"recovery": False, "recovery_seed": None}
+#: Every column a reader may ask for.
+FULL_SCHEMA = pa.schema([*INSTANCE_SCHEMA, *OPTIONAL_SCHEMA])
+
+
+def make_instance_id(
+    scenario_id: str, planning_problem_id: int, style: str, step: int, recovery: int = 0
+) -> str:
+    """``{scenario_id}__{planning_problem_id}__{style}__{step:04d}`` (unique, file-name safe);
+    a row of recovery rollout ``recovery`` (1 … K) ends in ``-r{recovery}``."""
+    suffix = f"-r{recovery}" if recovery else ""
+    return f"{scenario_id}__{planning_problem_id}__{style}__{step:04d}{suffix}"

@@ -7,7 +7,8 @@ headings wrapped with ``kinematics.wrap_angle``): the future at 2 Hz, 0.5 s of e
 10 Hz (before the episode start padded at constant velocity, oldest first), the nearest agents,
 the goal, and the other styles' choices from the same state with their ADE to this one.
 ``rollout_rows`` runs a rollout and collects its rows (the build, the tests and the closed loop's
-planner reference call it).
+planner reference call it); with ``recovery=(k, seed)`` it runs recovery rollout k of the episode
+(``planner.recovery``) and flags its rows (``recovery``, ``recovery_seed``, ids ending ``-r{k}``).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from stylevla.dataset.instance import (
 )
 from stylevla.kinematics import constant_velocity_positions, wrap_angle
 from stylevla.planner.frenet import FrenetStylePlanner, PlannerConfig
+from stylevla.planner.recovery import RecoveryNoise, TickPerturbation
 from stylevla.planner.rollout import EpisodeSummary, PlanningStep, rollout_episode
 from stylevla.scenarios.load import STEP_DT, EgoState, Episode
 from stylevla.styles import STYLES
@@ -178,9 +180,11 @@ def instance_row(
     trajectories: dict[str, Any],
     horizon_s: float,
     styles: tuple[str, ...],
+    recovery: tuple[int, int] | None = None,
 ) -> dict:
     """One planning instance (shared/DESIGN.md) for ``style`` at replanning step ``step``, from
-    the states executed so far and every style's trajectory from ``state``."""
+    the states executed so far and every style's trajectory from ``state``; ``recovery`` =
+    (rollout index k >= 1, its seed) for a row of a recovery rollout."""
     traj = trajectories[style]
     future = future_rows(traj, state, horizon_s)
     others = {s: None for s in STYLES}
@@ -193,9 +197,13 @@ def instance_row(
         gaps[other] = _ade(future, rows)
     n = round(horizon_s / STEP_DT) + 1
     features = trajectory_features(traj.v[:n], traj.a[:n], STEP_DT)
-    return {
+    row = {
         "instance_id": make_instance_id(
-            episode.scenario_id, episode.planning_problem_id, style, step
+            episode.scenario_id,
+            episode.planning_problem_id,
+            style,
+            step,
+            recovery[0] if recovery else 0,
         ),
         "scenario_id": episode.scenario_id,
         "planning_problem_id": episode.planning_problem_id,
@@ -218,6 +226,10 @@ def instance_row(
         "bev_path": "",
         "fpv_path": "",
     }
+    if recovery:
+        row["recovery"] = True
+        row["recovery_seed"] = int(recovery[1])
+    return row
 
 
 def rollout_rows(
@@ -225,20 +237,27 @@ def rollout_rows(
     config: PlannerConfig | None = None,
     styles: tuple[str, ...] = STYLES,
     planner: FrenetStylePlanner | None = None,
+    recovery: tuple[int, int] | None = None,
+    noise: RecoveryNoise | None = None,
 ) -> tuple[list[dict], list[EpisodeSummary]]:
     """Roll ``episode`` out for ``styles`` (``planner.rollout.rollout_episode``) and return its
-    planning instances, sorted by (style, step), and the per-style summaries."""
+    planning instances, sorted by (style, step), and the per-style summaries. ``recovery`` =
+    (k, seed) makes it recovery rollout k with ``noise`` (``planner.recovery``; default
+    ``RecoveryNoise()``), each style perturbed by its own stream of ``seed``."""
     config = config or PlannerConfig()
     rows: list[dict] = []
+    perturb = None
+    if recovery is not None:
+        perturb = {s: TickPerturbation(recovery[1], s, noise) for s in styles}
 
     def on_step(step: PlanningStep) -> None:
         rows.append(
             instance_row(
                 step.episode, step.style, step.step, step.state, step.executed,
-                step.result.trajectories, config.horizon_s, styles,
+                step.result.trajectories, config.horizon_s, styles, recovery,
             )
         )  # fmt: skip
 
-    summaries = rollout_episode(episode, config, styles, planner, on_step)
+    summaries = rollout_episode(episode, config, styles, planner, on_step, perturb)
     rows.sort(key=lambda r: (STYLES.index(r["style"]), r["step"]))
     return rows, summaries

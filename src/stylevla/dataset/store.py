@@ -39,7 +39,12 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from stylevla.dataset.instance import INSTANCE_SCHEMA
+from stylevla.dataset.instance import (
+    FULL_SCHEMA,
+    INSTANCE_SCHEMA,
+    OPTIONAL_DEFAULTS,
+    OPTIONAL_SCHEMA,
+)
 
 MANIFEST_NAME = "manifest.json"
 FAILURES_NAME = "failures.jsonl"
@@ -165,9 +170,27 @@ def build_lock(data_dir: str | os.PathLike[str], holder: str = "build") -> Itera
 
 
 # --------------------------------------------------------------------------- parquet
+def _shard_schema(table: pa.Table) -> pa.Schema:
+    """``INSTANCE_SCHEMA`` plus the optional columns (``instance.OPTIONAL_SCHEMA``) when ``table``
+    has a recovery row: a shard without one is written exactly as before they existed."""
+    names = table.schema.names
+    has_recovery = "recovery" in names and pc.any(pc.fill_null(table["recovery"], False)).as_py()
+    if not has_recovery:
+        return INSTANCE_SCHEMA
+    return FULL_SCHEMA
+
+
+def _rows_schema(rows: list[dict[str, Any]]) -> pa.Schema:
+    return FULL_SCHEMA if any(r.get("recovery") for r in rows) else INSTANCE_SCHEMA
+
+
 def table_to_parquet_bytes(table: pa.Table) -> bytes:
-    """Serialise ``table`` (cast to ``INSTANCE_SCHEMA``) with the store's fixed Parquet options."""
-    table = table.select(INSTANCE_SCHEMA.names).cast(INSTANCE_SCHEMA)
+    """Serialise ``table`` (cast to ``INSTANCE_SCHEMA``, with the optional columns where it has a
+    recovery row) with the store's fixed Parquet options."""
+    schema = _shard_schema(table)
+    if schema is FULL_SCHEMA:
+        table = _with_optional(table)
+    table = table.select(schema.names).cast(schema)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression=PARQUET_COMPRESSION)
     return sink.getvalue().to_pybytes()
@@ -222,7 +245,8 @@ class DatasetStore:
     def write_shard(self, key: str, rows: list[dict[str, Any]]) -> Path:
         """Write ``rows`` (dicts matching ``INSTANCE_SCHEMA``; missing fields are null) as one
         zstd Parquet shard, atomically. The same rows always give the same bytes."""
-        table = pa.Table.from_pylist(list(rows), schema=INSTANCE_SCHEMA)
+        rows = list(rows)
+        table = pa.Table.from_pylist(rows, schema=_rows_schema(rows))
         return self.write_table(key, table)
 
     def write_table(self, key: str, table: pa.Table) -> Path:
@@ -235,7 +259,8 @@ class DatasetStore:
 
     def write_pending_shard(self, key: str, rows: list[dict[str, Any]]) -> Path:
         """``write_shard`` into the pending path: invisible to readers until ``publish_shard``."""
-        table = pa.Table.from_pylist(list(rows), schema=INSTANCE_SCHEMA)
+        rows = list(rows)
+        table = pa.Table.from_pylist(rows, schema=_rows_schema(rows))
         return atomic_write_bytes(self.pending_shard_path(key), table_to_parquet_bytes(table))
 
     def publish_shard(self, key: str) -> Path:
@@ -312,8 +337,9 @@ class DatasetStore:
     def read_shard(path: str | os.PathLike[str], columns: list[str] | None = None) -> pa.Table:
         """One shard as a table with ``INSTANCE_SCHEMA`` types (only ``columns`` if given)."""
         names = _check_columns(columns)
-        table = pq.read_table(path, columns=names)
-        schema = pa.schema([INSTANCE_SCHEMA.field(n) for n in names])
+        present = set(pq.read_schema(path).names)
+        table = _with_optional(pq.read_table(path, columns=[n for n in names if n in present]))
+        schema = pa.schema([FULL_SCHEMA.field(n) for n in names])
         return table.select(names).cast(schema)
 
     def read_instances(self, columns: list[str] | None = None, kept_only: bool = False) -> pa.Table:
@@ -324,7 +350,7 @@ class DatasetStore:
         """
         names = _check_columns(columns)
         read_names = names if (not kept_only or "kept" in names) else [*names, "kept"]
-        schema = pa.schema([INSTANCE_SCHEMA.field(n) for n in read_names])
+        schema = pa.schema([FULL_SCHEMA.field(n) for n in read_names])
         tables = [self.read_shard(p, read_names) for p in self.iter_shards()]
         table = pa.concat_tables(tables) if tables else schema.empty_table()
         if kept_only:
@@ -426,10 +452,23 @@ class DatasetStore:
         return True
 
 
+def _with_optional(table: pa.Table) -> pa.Table:
+    """``table`` with the optional columns added where missing and ``recovery``'s nulls false
+    (``instance.OPTIONAL_DEFAULTS``)."""
+    for field in OPTIONAL_SCHEMA:
+        default = OPTIONAL_DEFAULTS[field.name]
+        if field.name not in table.schema.names:
+            table = table.append_column(field, pa.array([default] * table.num_rows, field.type))
+        elif default is not None:
+            i = table.schema.get_field_index(field.name)
+            table = table.set_column(i, field, pc.fill_null(table[field.name], default))
+    return table
+
+
 def _check_columns(columns: list[str] | None) -> list[str]:
     if columns is None:
-        return list(INSTANCE_SCHEMA.names)
-    unknown = [c for c in columns if c not in INSTANCE_SCHEMA.names]
+        return list(FULL_SCHEMA.names)
+    unknown = [c for c in columns if c not in FULL_SCHEMA.names]
     if unknown:
         raise KeyError(f"unknown instance column(s) {unknown}")
     return list(columns)

@@ -5,15 +5,19 @@ from its own state and then follows its own chosen trajectory for 0.5 s. Styles 
 identical (they chose the same trajectory so far) share one planning step, which plans all styles
 from that state anyway: the other styles' choices are the counterfactual futures stored with each
 instance. An episode ends at the goal, at the end of the obstacle data, when no candidate is
-collision-free ("collision") or none is kinematically feasible ("no_feasible"). The rollout
+collision-free ("collision") or none is kinematically feasible ("no_feasible"). With
+``perturb`` (``planner.recovery``: a recovery rollout) each style's executed tick and the state it
+reaches are handed to ``perturb[style]`` first, and the next tick is planned from what it
+returns; styles then rarely share a step. The rollout
 knows nothing of the dataset: it hands every replanning step to its caller (``on_step``), and
 ``dataset.rows`` turns a step into the planning instance of shared/DESIGN.md.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from stylevla.planner.frenet import FrenetStylePlanner, PlannerConfig, StepResult
 from stylevla.scenarios.load import EgoState, Episode
@@ -21,6 +25,13 @@ from stylevla.styles import STYLES
 
 REPLAN_STEPS = 5  # 0.5 s at 0.1 s
 MAX_REPLANS = 400  # 200 s: a guard against episodes that never end
+
+
+class Perturbation(Protocol):
+    """What a recovery rollout does to one executed tick (``planner.recovery.TickPerturbation``):
+    the tick's 0.1 s states from the planning state on and the state it reaches, perturbed."""
+
+    def apply(self, executed: list[EgoState], end: EgoState) -> tuple[list[EgoState], EgoState]: ...
 
 
 @dataclass
@@ -71,9 +82,11 @@ def rollout_episode(
     styles: tuple[str, ...] = STYLES,
     planner: FrenetStylePlanner | None = None,
     on_step: Callable[[PlanningStep], None] | None = None,
+    perturb: Mapping[str, Perturbation] | None = None,
 ) -> list[EpisodeSummary]:
     """Roll out every style of ``episode`` closed-loop; ``on_step`` hears every style's every
-    replanning step (``dataset.rows`` turns them into planning instances). Returns the per-style
+    replanning step (``dataset.rows`` turns them into planning instances); ``perturb`` (style ->
+    ``Perturbation``) makes it a recovery rollout (module docstring). Returns the per-style
     summaries."""
     config = config or PlannerConfig()
     planner = planner or FrenetStylePlanner(episode, config, styles)
@@ -106,10 +119,12 @@ def rollout_episode(
                 if on_step is not None:
                     on_step(PlanningStep(episode, s, step, state, track.executed, result))
                 track.steps += 1
-                track.executed.extend(
-                    traj.state_at(i, state.time_step + i) for i in range(REPLAN_STEPS)
-                )
-                track.state = traj.state_at(REPLAN_STEPS, state.time_step + REPLAN_STEPS)
+                tick = [traj.state_at(i, state.time_step + i) for i in range(REPLAN_STEPS)]
+                end = traj.state_at(REPLAN_STEPS, state.time_step + REPLAN_STEPS)
+                if perturb is not None:
+                    tick, end = perturb[s].apply(tick, end)
+                track.executed.extend(tick)
+                track.state = end
     for s in styles:
         if tracks[s].active:
             _finish(tracks[s], "max_steps")
