@@ -58,6 +58,10 @@ BUNDLED = "bundled"
 #: disagree with the trajectories corrected (SinD 0.1 → 0.5 s, some highD 0.1 → 0.2 s),
 #: routes in the ego's direction, candidates from a state partly off the road may regain it
 #: within 1 s (synthetic scenarios plan as before).
+#: 5: h15's synthetic situations and speed limits. Recovery rollouts (``--recovery K``,
+#: ``planner.recovery``) did not change it: with K = 0 a build writes the same bytes as before;
+#: K > 0 is recorded in the manifest's config, so a folder resumes only with the same K (another
+#: K is refused as other settings) and a K = 0 folder never gets recovery rows mixed in.
 BUILD_VERSION = 5
 #: Default wall-clock limit per scenario file [s] and memory cap per worker process [GiB]. The
 #: slowest real files of the corpus take about a minute on a loaded 2-core machine; a worker
@@ -93,10 +97,19 @@ class BuildConfig:
     samples: int = 400
     seed: int = 0
     occlusion: bool = True
+    #: Recovery rollouts per planning problem (``planner.recovery``): K more rollouts of every
+    #: style with noise in the executed motion, the planner labelling each state reached.
+    recovery: int = 0
+
+    def __post_init__(self) -> None:
+        if self.recovery < 0:
+            raise ValueError(f"recovery must be >= 0 rollouts, got {self.recovery}")
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["styles"] = list(self.styles)
+        if not self.recovery:  # the manifest of a build without them is the same as before
+            del d["recovery"]
         return d
 
 
@@ -120,6 +133,8 @@ class ScenarioOutcome:
     status: str  # "done" | "failed"
     n_instances: int = 0
     instances_per_style: dict[str, int] = field(default_factory=dict)
+    #: Instances of recovery rollouts (included in ``n_instances``).
+    n_recovery: int = 0
     episodes: list[dict[str, Any]] = field(default_factory=list)
     problem_failures: list[tuple[int, str]] = field(default_factory=list)
     reason: str = ""
@@ -339,10 +354,16 @@ def resolve_scenarios(
 
 def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> ScenarioOutcome:
     """Process one scenario file (runs in a worker) and write its pending shard; never raises
-    an ``Exception`` (a signal's ``BaseException`` passes)."""
+    an ``Exception`` (a signal's ``BaseException`` passes).
+
+    Each planning problem is rolled out clean for every style, then ``config.recovery`` times
+    with noise (``planner.recovery``; rollout k's seed is ``recovery_seed(config.seed, scenario
+    id, problem id, k)``), each with a fresh planner as the clean one. The recovery rollouts'
+    episode summaries carry ``recovery`` (k) and ``recovery_seed``."""
     from stylevla.dataset.rows import rollout_rows
     from stylevla.dataset.store import DatasetStore
     from stylevla.planner.frenet import PlannerConfig
+    from stylevla.planner.recovery import recovery_seed
     from stylevla.scenarios.load import ScenarioError, load_episodes
 
     start = time.perf_counter()
@@ -369,6 +390,18 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
             ep_rows, summaries = rollout_rows(episode, planner_config, config.styles)
             rows.extend(ep_rows)
             outcome.episodes.extend(asdict(s) for s in summaries)
+            for k in range(1, config.recovery + 1):
+                seed = recovery_seed(
+                    config.seed, episode.scenario_id, episode.planning_problem_id, k
+                )
+                ep_rows, summaries = rollout_rows(
+                    episode, planner_config, config.styles, recovery=(k, seed)
+                )
+                rows.extend(ep_rows)
+                outcome.n_recovery += len(ep_rows)
+                outcome.episodes.extend(
+                    {**asdict(s), "recovery": k, "recovery_seed": seed} for s in summaries
+                )
         DatasetStore(data_dir).write_pending_shard(task.key, rows)
         outcome.status = "done"
         outcome.n_instances = len(rows)
@@ -547,6 +580,8 @@ class BuildSummary:
     failed: list[tuple[str, str]] = field(default_factory=list)
     instances: int = 0
     instances_per_style: Counter = field(default_factory=Counter)
+    #: Instances of recovery rollouts (included in ``instances``).
+    recovery_instances: int = 0
     seconds: float = 0.0
     filter_summary: dict[str, Any] = field(default_factory=dict)
     rebuilt: tuple[int, int] | None = None  # (old build version, shards removed)
@@ -703,6 +738,7 @@ def _record(
         if outcome.status != "done":
             store.discard_pending(outcome.key)
             outcome.n_instances = 0
+            outcome.n_recovery = 0
             outcome.instances_per_style = {}
     for pp_id, reason in outcome.problem_failures:
         store.record_failure(f"{outcome.file}#planning_problem={pp_id}", reason)
@@ -710,6 +746,7 @@ def _record(
         ids[outcome.scenario_id] = (outcome.key, outcome.file)
         summary.done += 1
         summary.instances += outcome.n_instances
+        summary.recovery_instances += outcome.n_recovery
         summary.instances_per_style.update(outcome.instances_per_style)
     else:
         store.record_failure(outcome.file, outcome.reason, outcome.traceback)
@@ -728,6 +765,8 @@ def _record(
                 "source_attribute": outcome.source_attribute,
                 "notes": outcome.notes,
                 "ego_records": outcome.ego_records,
+                # only in recovery builds (a K = 0 manifest is as before)
+                **({"n_recovery": outcome.n_recovery} if outcome.n_recovery else {}),
             },
         )
     )

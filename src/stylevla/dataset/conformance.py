@@ -356,9 +356,18 @@ def apply_filter(
     style, saves them with ``threshold``, then rewrites each shard with ``conformance`` and
     ``kept = conformance > threshold`` (other columns unchanged). Returns
     ``{style: {n, kept, kept_pct}}``. Running it again on unchanged data changes no byte.
+
+    The fits use the clean rollouts' instances only; recovery instances (``planner.recovery``)
+    are scored and kept under the same fits and threshold. Their labels are the planner's way
+    back from perturbed states (speed errors made up, offsets corrected), not how a style drives
+    from its own states; fitted on, they would widen each style's Gaussian and change which
+    clean instances are kept, so a dataset with recovery rollouts would not keep the same clean
+    set as the one without (and exports of the two would not compare).
     """
     store = DatasetStore(data_dir)
-    table = store.read_instances(columns=["style", "features"])
+    table = store.read_instances(columns=["style", "features", "recovery"])
+    clean = ~np.asarray(table["recovery"].to_pylist(), dtype=bool)
+    table = table.filter(pa.array(clean))
     styles = np.asarray(table["style"].to_pylist(), dtype=object)
     feats = _features_matrix(table["features"])
     by_style = {s: feats[styles == s] for s in {x for x in styles if x is not None}}

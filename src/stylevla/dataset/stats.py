@@ -50,6 +50,7 @@ _COLUMNS = [
     "style_gap",
     "conformance",
     "kept",
+    "recovery",
 ]
 _J_RMS = FEATURE_NAMES.index("j_rms")
 _NS = len(STATE_COLUMNS)
@@ -159,8 +160,20 @@ def _episodes(manifest: dict[str, Any]) -> dict[str, Any] | None:
     if not scenarios:
         return None
     status = Counter(str(v.get("status", "?")) for v in scenarios.values())
-    episodes = [e for v in scenarios.values() for e in (v.get("episodes") or [])]
+    every = [e for v in scenarios.values() for e in (v.get("episodes") or [])]
+    episodes = [e for e in every if not e.get("recovery")]
+    recovery = [e for e in every if e.get("recovery")]
+    extra = {}
+    if recovery:  # build --recovery K: its rollouts counted apart from the clean ones
+        extra["recovery"] = {
+            "n_episodes": len(recovery),
+            "steps": int(sum(int(e.get("steps") or 0) for e in recovery)),
+            "by_end_reason": dict(
+                Counter(str(e.get("end_reason", "?")) for e in recovery).most_common()
+            ),
+        }
     return {
+        **extra,
         "scenarios": dict(sorted(status.items())),
         "n_episodes": len(episodes),
         "steps": int(sum(int(e.get("steps") or 0) for e in episodes)),
@@ -376,10 +389,23 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
             "kept": _separability(styles, gaps, kept) if filtered else None,
         },
         "episodes": _episodes(manifest),
+        **_recovery_counts(table, kept, filtered),
         "n_failures": len(store.load_failures()),
         "files": _files(store, manifest),
         "by_source": _by_group(origin_source, styles, kept, filtered, sids),
         "by_country": _by_group(origin_country, styles, kept, filtered, sids),
+    }
+
+
+def _recovery_counts(table, kept: np.ndarray, filtered: bool) -> dict[str, Any]:
+    """``n_recovery`` and ``n_recovery_kept``: instances of recovery rollouts (``build
+    --recovery``; included in every other count and table), only where the dataset has some."""
+    rec = np.asarray(table["recovery"].to_pylist(), dtype=bool)
+    if not rec.any():
+        return {}
+    return {
+        "n_recovery": int(rec.sum()),
+        "n_recovery_kept": int((rec & kept).sum()) if filtered else None,
     }
 
 
@@ -501,6 +527,16 @@ def format_stats(stats: dict[str, Any]) -> list[Table | Text]:
             e.add_row(f"episodes {k}", str(v))
         for k, v in ep["by_end_reason"].items():
             e.add_row(f"end: {k}", str(v))
+        if ep.get("recovery"):
+            rec = ep["recovery"]
+            e.add_row("recovery episodes", str(rec["n_episodes"]))
+            e.add_row("recovery planning steps", str(rec["steps"]))
+            for k, v in rec["by_end_reason"].items():
+                e.add_row(f"recovery end: {k}", str(v))
+        if "n_recovery" in stats:
+            e.add_row(
+                "recovery instances (kept)", f"{stats['n_recovery']} ({stats['n_recovery_kept']})"
+            )
         e.add_row("without the off-road check (no road boundary)", str(ep["without_road_boundary"]))
         out.append(e)
     for key, title in (("by_source", "traffic source"), ("by_country", "country")):
