@@ -192,6 +192,15 @@ def _build_limits() -> tuple[float, float]:
     help="Skip the occlusion-aware cost terms (phantom risk, visibility).",
 )
 @click.option(
+    "--recovery",
+    type=click.IntRange(0),
+    default=0,
+    show_default=True,
+    help="K recovery rollouts per planning problem and style (DART): the state reached after "
+    "each 0.5 s tick is perturbed (lateral offset, heading, speed; seeded) and the planner "
+    "labels the way back; their instances are flagged recovery (docs/dataset.md).",
+)
+@click.option(
     "--time-limit",
     type=click.FloatRange(0, min_open=True),
     default=_build_limits()[0],
@@ -219,6 +228,7 @@ def build(
     seed,
     limit,
     no_occlusion,
+    recovery,
     time_limit,
     memory_cap,
 ) -> None:
@@ -249,6 +259,7 @@ def build(
         samples=samples,
         seed=seed,
         occlusion=not no_occlusion,
+        recovery=recovery,
     )
     workers = (os.cpu_count() or 1) if workers is None else workers
     counts = {"instances": 0}
@@ -342,6 +353,8 @@ def build(
             "  instances per style: "
             + ", ".join(f"{s} {summary.instances_per_style[s]}" for s in style_tuple)
         )
+    if summary.recovery_instances:
+        console.print(f"  of them from recovery rollouts: {summary.recovery_instances}")
     for style, info in summary.filter_summary.items():
         console.print(f"  {style}: kept {info['kept']}/{info['n']} ({info['kept_pct']:.1f} %)")
     say(
@@ -554,6 +567,13 @@ def review(data_dir: Path, scenario_id: str) -> None:
     "the answer (meta.counterfactual = true).",
 )
 @click.option(
+    "--recovery/--no-recovery",
+    default=True,
+    show_default=True,
+    help="Export the dataset's recovery instances (build --recovery K) as train samples "
+    "(meta.recovery = true; those of val/test maps are left out).",
+)
+@click.option(
     "--ambiguity-tol",
     type=click.FloatRange(min=0.0, min_open=True),
     default=None,
@@ -572,6 +592,7 @@ def export(
     split_by,
     ambiguous,
     counterfactual,
+    recovery,
     ambiguity_tol,
 ) -> None:
     """Export instruction data (LLaVA JSON, HF datasets Parquet, LLaMA-Factory/ms-swift layout)."""
@@ -605,6 +626,7 @@ def export(
             split_by=split_by,
             drop_ambiguous={"drop-train": ("train",), "keep": (), "drop-all": SPLITS}[ambiguous],
             counterfactual=counterfactual,
+            recovery=recovery,
             ambiguity_tol=AMBIGUITY_ADE_M if ambiguity_tol is None else ambiguity_tol,
         )
     except ValueError as exc:
@@ -621,7 +643,9 @@ def export(
     amb = c["ambiguous"]
     console.print(
         f"ambiguous samples dropped: {amb['train']} train, {amb['val']} val, {amb['test']} test; "
-        f"counterfactual train samples added: {c['counterfactual']['train']}"
+        f"counterfactual train samples added: {c['counterfactual']['train']}; "
+        f"recovery train samples: {c['recovery']['train']} "
+        f"({c['recovery']['not_train']} of val/test maps left out)"
     )
     table = Table(title=f"{view.upper()} export: samples per split and style")
     for col in ("split", "samples", "scenarios", "maps", *STYLES):

@@ -28,6 +28,14 @@ Design:
   and that style's future as the answer; ``meta.counterfactual`` is true, ``meta.state_style``
   names the style whose rollout produced the state. val and test stay factual: the evaluation
   asks its own counterfactual queries there;
+- recovery samples (``recovery``, on by default; instances of ``build --recovery K`` rollouts,
+  ``planner.recovery``): kept, rendered recovery instances of scenarios in the train split are
+  train samples (``meta.recovery`` true, ``meta.recovery_seed`` their rollout's seed) and go
+  through the ambiguity filter and the counterfactual samples like the others; those of val and
+  test scenarios (and of scenarios with no clean sample exported, whose split this export does
+  not fix) are left out, so no state of a held-out map is trained on. The splits, the split and
+  source reports and the style filters are computed from the clean instances alone, so an
+  export with and without recovery samples has the same val and test files;
 - deterministic: samples are sorted by instance id and nothing time- or machine-dependent is
   written, so the same inputs and seed give byte-identical JSON and Parquet files;
 - every file is written atomically; images are hard-linked from ``DATA_DIR/renders`` where the
@@ -104,6 +112,8 @@ _COLUMNS = [
     "kept",
     "bev_path",
     "fpv_path",
+    "recovery",
+    "recovery_seed",
 ]
 _TOL = 1e-6
 
@@ -248,6 +258,8 @@ def _sample(
         "command": command,
         "eval": _eval_context(row, horizon),
         "gaps": _gaps(row, horizon),
+        "recovery": bool(row.get("recovery")),
+        "recovery_seed": row.get("recovery_seed"),
     }
 
 
@@ -329,6 +341,8 @@ def _llava_record(s: Mapping[str, Any], view: str, horizon: float) -> dict[str, 
             "horizon": horizon,
             "command": s["command"],
             "counterfactual": bool(s.get("counterfactual")),
+            "recovery": bool(s.get("recovery")),
+            "recovery_seed": s.get("recovery_seed"),
             # every record has the same keys (datasets infers one schema for all splits)
             **(s.get("counterfactual") or {"state_style": s["style"], "factual_id": None}),
             **s["eval"],
@@ -483,6 +497,7 @@ def export_dataset(
     split_by: str = "map",
     drop_ambiguous: Sequence[str] = (),
     counterfactual: bool = False,
+    recovery: bool = True,
     ambiguity_tol: float = AMBIGUITY_ADE_M,
 ) -> dict[str, Any]:
     """Export ``DATA_DIR``'s instances to ``out_dir`` (layout in the module docstring).
@@ -499,7 +514,8 @@ def export_dataset(
     every scenario of a map, or each scenario, in one split; ``ratios`` are shares of those.
     ``drop_ambiguous`` names the splits whose ambiguous samples are dropped and ``counterfactual``
     adds counterfactual train samples, both with ``ambiguity_tol`` (module docstring); both are off
-    here (this function's callers opt in) and on in the CLI's defaults. Raises ``ValueError`` with
+    here (this function's callers opt in) and on in the CLI's defaults. ``recovery`` exports the
+    dataset's recovery instances as train samples (module docstring; False leaves them out). Raises ``ValueError`` with
     a readable message for bad options or when nothing is left to export.
     """
     if split_by not in SPLIT_BY:
@@ -517,9 +533,14 @@ def export_dataset(
     store = DatasetStore(data_dir)
     if not any(True for _ in store.iter_shards()):
         raise ValueError(f"no instances in {store.instances_dir}; build the dataset first")
-    rows = store.read_instances(columns=_COLUMNS).to_pylist()
+    every_row = store.read_instances(columns=_COLUMNS).to_pylist()
+    rows = [r for r in every_row if not r["recovery"]]
+    recovery_rows = [r for r in every_row if r["recovery"]]
     rejects = {str(r) for r in (rejects or set())}
     selected, counts = _select(rows, data_dir, view, include_all, rejects)
+    rec_selected, rec_counts = _select(
+        recovery_rows if recovery else [], data_dir, view, include_all, rejects
+    )
     if not selected:
         raise ValueError(
             f"nothing to export from {data_dir} for view {view!r}: {counts['instances']} "
@@ -563,13 +584,30 @@ def export_dataset(
             f"drop_ambiguous=() (--ambiguous keep) to keep them"
         )
     extra: list[dict[str, Any]] = []
+    rec_train = [
+        (row, src) for row, src in rec_selected if assignment.get(row["scenario_id"]) == "train"
+    ]
+    rec_samples = [
+        _sample(row, view, horizon, seed, "train", template, held_out_eval) for row, _ in rec_train
+    ]
+    rec_ambiguous = {
+        s["id"]
+        for s in rec_samples
+        if "train" in drop_ambiguous and is_ambiguous(s["gaps"], ambiguity_tol)
+    }
+    rec_keep = [i for i, s in enumerate(rec_samples) if s["id"] not in rec_ambiguous]
+    rec_samples = [rec_samples[i] for i in rec_keep]
+    rec_rows = [rec_train[i][0] for i in rec_keep]
+    sources += [rec_train[i][1] for i in rec_keep]
     if counterfactual:
-        for s, row in zip(samples, kept_rows, strict=True):
+        for s, row in zip([*samples, *rec_samples], [*kept_rows, *rec_rows], strict=True):
             if s["split"] == "train":
                 extra.extend(_counterfactuals(s, row, horizon, seed, ambiguity_tol))
     by_split = {split: [s for s in samples if s["split"] == split] for split in SPLITS}
-    if extra:
-        by_split["train"] = sorted(by_split["train"] + extra, key=lambda s: s["id"])
+    if extra or rec_samples:
+        by_split["train"] = sorted(by_split["train"] + rec_samples + extra, key=lambda s: s["id"])
+    factual_train = [s for s in by_split["train"] if not s.get("counterfactual")]
+    samples = [*samples, *rec_samples]
 
     _write_images(out_dir, samples, sources)
     for split in SPLITS:
@@ -578,9 +616,7 @@ def export_dataset(
         )
         _write_hf_split(hf_path(out_dir, split), out_dir, by_split[split])
     _write_llamafactory(out_dir, view, by_split)
-    _write_style_filters(
-        out_dir, [s for s in by_split["train"] if not s.get("counterfactual")], seed
-    )
+    _write_style_filters(out_dir, [s for s in factual_train if not s["recovery"]], seed)
 
     counts["ambiguous"] = {
         split: sum(
@@ -590,10 +626,22 @@ def export_dataset(
         )
         for split in SPLITS
     }
-    counts["exported"] = len(samples)
+    counts["exported"] = len(samples) - len(rec_samples)  # factual clean samples
     counts["counterfactual"] = {
         "train": len(extra),
         "by_style": {st: sum(1 for s in extra if s["style"] == st) for st in STYLES},
+    }
+    counts["recovery"] = {
+        "instances": len(recovery_rows),
+        "left_out": 0 if recovery else len(recovery_rows),
+        "not_kept": rec_counts["not_kept"],
+        "rejected": rec_counts["rejected"],
+        "no_image": rec_counts["no_image"],
+        "not_train": len(rec_selected) - len(rec_train),
+        "ambiguous": len(rec_ambiguous),
+        "train": len(rec_samples),
+        "by_style": {st: sum(1 for s in rec_samples if s["style"] == st) for st in STYLES},
+        "counterfactual": sum(1 for s in extra if s["recovery"]),
     }
     counts.update({split: len(by_split[split]) for split in SPLITS})
     summary: dict[str, Any] = {
@@ -609,6 +657,7 @@ def export_dataset(
             "split_by": split_by,
             "drop_ambiguous": [sp for sp in SPLITS if sp in drop_ambiguous],
             "counterfactual": bool(counterfactual),
+            "recovery": bool(recovery),
             "ambiguity_tol": float(ambiguity_tol),
         },
         "counts": counts,
