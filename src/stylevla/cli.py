@@ -574,6 +574,14 @@ def review(data_dir: Path, scenario_id: str) -> None:
     "(meta.recovery = true; those of val/test maps are left out).",
 )
 @click.option(
+    "--recovery-filter",
+    type=click.Choice(["kept", "all"]),
+    default="kept",
+    show_default=True,
+    help="Recovery samples only where the conformance filter kept them (as every other "
+    "sample), or all of them.",
+)
+@click.option(
     "--ambiguity-tol",
     type=click.FloatRange(min=0.0, min_open=True),
     default=None,
@@ -593,6 +601,7 @@ def export(
     ambiguous,
     counterfactual,
     recovery,
+    recovery_filter,
     ambiguity_tol,
 ) -> None:
     """Export instruction data (LLaVA JSON, HF datasets Parquet, LLaMA-Factory/ms-swift layout)."""
@@ -627,6 +636,7 @@ def export(
             drop_ambiguous={"drop-train": ("train",), "keep": (), "drop-all": SPLITS}[ambiguous],
             counterfactual=counterfactual,
             recovery=recovery,
+            recovery_unfiltered=recovery_filter == "all",
             ambiguity_tol=AMBIGUITY_ADE_M if ambiguity_tol is None else ambiguity_tol,
         )
     except ValueError as exc:

@@ -143,6 +143,26 @@ def test_without_recovery_samples_val_and_test_and_the_splits_are_the_same(rec_d
     ).read_bytes()
 
 
+def test_recovery_samples_the_filter_did_not_keep_are_exported_on_request(rec_data, tmp_path):
+    root, rows = rec_data
+    _, kept_only, meta = _export(root, tmp_path / "kept")
+    _, every, meta_all = _export(root, tmp_path / "all", recovery_unfiltered=True)
+    n_kept = sum(1 for r in kept_only["train"] if r["meta"]["recovery"])
+    n_all = sum(1 for r in every["train"] if r["meta"]["recovery"])
+    train = set(meta["scenarios"]["train"])
+    assert n_all - n_kept == sum(
+        1
+        for r in rows.values()
+        if r.get("recovery") and not r["kept"] and r["scenario_id"] in train
+    )
+    assert meta_all["counts"]["recovery"]["not_kept"] == 0
+    assert [r for r in every["train"] if not r["meta"]["recovery"]] == [
+        r for r in kept_only["train"] if not r["meta"]["recovery"]
+    ]
+    for split in ("val", "test"):
+        assert every[split] == kept_only[split]
+
+
 def test_counterfactual_samples_of_recovery_states_are_flagged_both_ways(rec_data, tmp_path):
     root, _ = rec_data
     summary, records, _ = _export(root, tmp_path / "cf", counterfactual=True)

@@ -35,7 +35,9 @@ Design:
   test scenarios (and of scenarios with no clean sample exported, whose split this export does
   not fix) are left out, so no state of a held-out map is trained on. The splits, the split and
   source reports and the style filters are computed from the clean instances alone, so an
-  export with and without recovery samples has the same val and test files;
+  export with and without recovery samples has the same val and test files. Recovery samples
+  need ``kept`` like the others unless ``recovery_unfiltered`` (the filter keeps few of them:
+  their labels make up speed errors, which its longitudinal features read as atypical);
 - deterministic: samples are sorted by instance id and nothing time- or machine-dependent is
   written, so the same inputs and seed give byte-identical JSON and Parquet files;
 - every file is written atomically; images are hard-linked from ``DATA_DIR/renders`` where the
@@ -498,6 +500,7 @@ def export_dataset(
     drop_ambiguous: Sequence[str] = (),
     counterfactual: bool = False,
     recovery: bool = True,
+    recovery_unfiltered: bool = False,
     ambiguity_tol: float = AMBIGUITY_ADE_M,
 ) -> dict[str, Any]:
     """Export ``DATA_DIR``'s instances to ``out_dir`` (layout in the module docstring).
@@ -515,7 +518,9 @@ def export_dataset(
     ``drop_ambiguous`` names the splits whose ambiguous samples are dropped and ``counterfactual``
     adds counterfactual train samples, both with ``ambiguity_tol`` (module docstring); both are off
     here (this function's callers opt in) and on in the CLI's defaults. ``recovery`` exports the
-    dataset's recovery instances as train samples (module docstring; False leaves them out). Raises ``ValueError`` with
+    dataset's recovery instances as train samples (module docstring; False leaves them out);
+    ``recovery_unfiltered`` takes them whether the conformance filter kept them or not (the
+    clean samples still need ``kept``). Raises ``ValueError`` with
     a readable message for bad options or when nothing is left to export.
     """
     if split_by not in SPLIT_BY:
@@ -539,7 +544,11 @@ def export_dataset(
     rejects = {str(r) for r in (rejects or set())}
     selected, counts = _select(rows, data_dir, view, include_all, rejects)
     rec_selected, rec_counts = _select(
-        recovery_rows if recovery else [], data_dir, view, include_all, rejects
+        recovery_rows if recovery else [],
+        data_dir,
+        view,
+        include_all or recovery_unfiltered,
+        rejects,
     )
     if not selected:
         raise ValueError(
@@ -658,6 +667,7 @@ def export_dataset(
             "drop_ambiguous": [sp for sp in SPLITS if sp in drop_ambiguous],
             "counterfactual": bool(counterfactual),
             "recovery": bool(recovery),
+            "recovery_unfiltered": bool(recovery_unfiltered),
             "ambiguity_tol": float(ambiguity_tol),
         },
         "counts": counts,
