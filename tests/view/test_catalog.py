@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from stylevla import folders
-from stylevla.dataset.instance import make_instance_id
+from stylevla.dataset.instance import make_instance_id, split_instance_id
 from stylevla.dataset.store import DatasetStore
-from stylevla.view.catalog import map_of, open_folders, split_instance_id
+from stylevla.view.catalog import map_of, open_folders, scenario_of
 
 
 def test_a_run_brings_its_export_and_dataset(view_folders):
@@ -40,8 +40,12 @@ def test_a_folder_of_another_kind_is_one_line(tmp_path, what):
 
 def test_instance_ids_round_trip():
     iid = make_instance_id("DEU_Flensburg-1_3_T-1", 12, "sporty", 7)
-    assert split_instance_id(iid) == ("DEU_Flensburg-1_3_T-1", 12, "sporty", 7)
+    assert split_instance_id(iid) == ("DEU_Flensburg-1_3_T-1", 12, "sporty", 7, 0)
+    recovery = make_instance_id("DEU_Flensburg-1_3_T-1", 12, "sporty", 7, recovery=2)
+    assert split_instance_id(recovery) == ("DEU_Flensburg-1_3_T-1", 12, "sporty", 7, 2)
+    assert scenario_of(recovery) == "DEU_Flensburg-1_3_T-1"
     assert split_instance_id("not-an-instance") is None
+    assert split_instance_id("A__1__sporty__0007-rx") is None
     assert map_of("DEU_Flensburg-1_3_T-1") == "DEU_Flensburg-1"
     assert map_of("C-USA_US101-3_3_T-1") == "USA_US101-3"
 

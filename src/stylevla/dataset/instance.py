@@ -104,3 +104,15 @@ def make_instance_id(
     a row of recovery rollout ``recovery`` (1 … K) ends in ``-r{recovery}``."""
     suffix = f"-r{recovery}" if recovery else ""
     return f"{scenario_id}__{planning_problem_id}__{style}__{step:04d}{suffix}"
+
+
+def split_instance_id(instance_id: str) -> tuple[str, int, str, int, int] | None:
+    """``(scenario_id, planning_problem_id, style, step, recovery)`` of an id written by
+    ``make_instance_id`` (recovery 0 for a clean rollout's row), None for another id."""
+    parts = instance_id.rsplit("__", 3)
+    if len(parts) != 4 or not parts[1].lstrip("-").isdigit():
+        return None
+    step, sep, rollout = parts[3].partition("-r")
+    if not step.isdigit() or (sep and not rollout.isdigit()):
+        return None
+    return parts[0], int(parts[1]), parts[2], int(step), int(rollout) if sep else 0

@@ -189,7 +189,7 @@ def table_to_parquet_bytes(table: pa.Table) -> bytes:
     recovery row) with the store's fixed Parquet options."""
     schema = _shard_schema(table)
     if schema is FULL_SCHEMA:
-        table = _with_optional(table)
+        table = with_optional_columns(table)
     table = table.select(schema.names).cast(schema)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression=PARQUET_COMPRESSION)
@@ -338,7 +338,9 @@ class DatasetStore:
         """One shard as a table with ``INSTANCE_SCHEMA`` types (only ``columns`` if given)."""
         names = _check_columns(columns)
         present = set(pq.read_schema(path).names)
-        table = _with_optional(pq.read_table(path, columns=[n for n in names if n in present]))
+        table = with_optional_columns(
+            pq.read_table(path, columns=[n for n in names if n in present])
+        )
         schema = pa.schema([FULL_SCHEMA.field(n) for n in names])
         return table.select(names).cast(schema)
 
@@ -452,7 +454,7 @@ class DatasetStore:
         return True
 
 
-def _with_optional(table: pa.Table) -> pa.Table:
+def with_optional_columns(table: pa.Table) -> pa.Table:
     """``table`` with the optional columns added where missing and ``recovery``'s nulls false
     (``instance.OPTIONAL_DEFAULTS``)."""
     for field in OPTIONAL_SCHEMA:

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from stylevla import folders
+from stylevla.dataset.instance import split_instance_id
 from stylevla.styles import STYLES
 from stylevla.view.dataset import DatasetReader
 from stylevla.view.export import ExportReader
@@ -44,15 +45,6 @@ SHOWN: dict[str, str] = {
     folders.DRIVE: "c",
 }
 _MAP_RE = re.compile(r"^(?:C-)?([A-Z]{3}_[^_]*?-\d+)(?:_|$)")
-
-
-def split_instance_id(instance_id: str) -> tuple[str, int, str, int] | None:
-    """``(scenario_id, planning_problem_id, style, step)`` of an id written by
-    ``make_instance_id`` (``{scenario}__{pp}__{style}__{step:04d}``), None for another id."""
-    parts = instance_id.rsplit("__", 3)
-    if len(parts) != 4 or not parts[1].lstrip("-").isdigit() or not parts[3].isdigit():
-        return None
-    return parts[0], int(parts[1]), parts[2], int(parts[3])
 
 
 def scenario_of(sample_id: str) -> str:
@@ -306,9 +298,9 @@ class Catalog:
             for split, records in f.reader.splits().items():
                 for sid in records:
                     parsed = split_instance_id(sid)
-                    if parsed is None or parsed[0] != scenario_id:
-                        continue
-                    _, pp, style, step = parsed
+                    if parsed is None or parsed[0] != scenario_id or parsed[4]:
+                        continue  # a recovery rollout's sample is not on the scenario's timeline
+                    _, pp, style, step, _ = parsed
                     s = steps.setdefault((pp, style), {}).setdefault(
                         step,
                         {
@@ -354,6 +346,7 @@ class Catalog:
             "planning_problem_id": parsed[1] if parsed else None,
             "style": parsed[2] if parsed else None,
             "step": parsed[3] if parsed else None,
+            "recovery": parsed[4] if parsed else None,  # the recovery rollout, 0 for a clean one
             "frames": [],
             "futures": {},
             "prompt": None,

@@ -27,7 +27,7 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from stylevla.dataset.instance import INSTANCE_SCHEMA
-from stylevla.dataset.store import SHARD_SUFFIX, DatasetStore
+from stylevla.dataset.store import SHARD_SUFFIX, DatasetStore, with_optional_columns
 from stylevla.view.files import read_json, stat_key
 
 #: The columns read from every shard up front (flat, small).
@@ -137,7 +137,9 @@ class DatasetReader:
             return None
         path = self.store.instances_dir / hit["shard"][0].as_py()
         try:
-            rows = pq.read_table(path, filters=[("instance_id", "==", instance_id)]).to_pylist()
+            rows = with_optional_columns(
+                pq.read_table(path, filters=[("instance_id", "==", instance_id)])
+            ).to_pylist()  # the same columns as DatasetStore.read_instances
         except (OSError, pa.ArrowException):
             return None  # replaced while being read: the next index call rereads it
         return rows[0] if rows else None
