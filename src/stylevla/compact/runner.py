@@ -39,7 +39,10 @@ from stylevla.train.data import Normalizer
 class CompactRunner(Runner):
     """A trained compact model (a RUN_DIR, its ``final/`` or a checkpoint)."""
 
-    def __init__(self, path: str | os.PathLike[str], threads: int | None = None) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], threads: int | None = None, name: str | None = None
+    ) -> None:
+        """``name``: the spec recorded in runs (default ``compact:PATH``)."""
         path = Path(path)
         model, self.normalizer, self.encoder = load_model(path)
         self.template = load_model_template(path)
@@ -49,7 +52,7 @@ class CompactRunner(Runner):
         self._policy = _frozen_policy(self.model, self.normalizer)
         cfg = self.model.config
         super().__init__(
-            f"compact:{path}",
+            name or f"compact:{path}",
             {
                 "checkpoint": str(path),
                 "image_size": cfg.image_size,
@@ -149,6 +152,5 @@ def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., t
 def from_spec(name: str, context: RunnerContext, **settings: Any) -> CompactRunner:
     """``compact:RUN_DIR`` or ``compact:pretrained`` (the shipped model) for the runner
     registry (``eval.runners``)."""
-    runner = CompactRunner(resolve_model_path(name), **settings)
-    runner.name = f"compact:{name}"  # the spec as asked (reports say compact:pretrained)
-    return runner
+    # the spec as asked is the run's name (reports say compact:pretrained, not the folder)
+    return CompactRunner(resolve_model_path(name), name=f"compact:{name}", **settings)

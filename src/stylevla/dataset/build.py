@@ -387,21 +387,20 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
         )
         rows: list[dict] = []
         for episode in episodes:
-            ep_rows, summaries = rollout_rows(episode, planner_config, config.styles)
-            rows.extend(ep_rows)
-            outcome.episodes.extend(asdict(s) for s in summaries)
-            for k in range(1, config.recovery + 1):
-                seed = recovery_seed(
-                    config.seed, episode.scenario_id, episode.planning_problem_id, k
+            for k in range(config.recovery + 1):  # k = 0: the clean rollout
+                seed = (
+                    recovery_seed(config.seed, episode.scenario_id, episode.planning_problem_id, k)
+                    if k
+                    else None
                 )
                 ep_rows, summaries = rollout_rows(
-                    episode, planner_config, config.styles, recovery=(k, seed)
+                    episode, planner_config, config.styles, recovery=(k, seed) if k else None
                 )
                 rows.extend(ep_rows)
-                outcome.n_recovery += len(ep_rows)
-                outcome.episodes.extend(
-                    {**asdict(s), "recovery": k, "recovery_seed": seed} for s in summaries
-                )
+                tag = {"recovery": k, "recovery_seed": seed} if k else {}
+                outcome.episodes.extend({**asdict(s), **tag} for s in summaries)
+                if k:
+                    outcome.n_recovery += len(ep_rows)
         DatasetStore(data_dir).write_pending_shard(task.key, rows)
         outcome.status = "done"
         outcome.n_instances = len(rows)

@@ -173,15 +173,10 @@ def build_lock(data_dir: str | os.PathLike[str], holder: str = "build") -> Itera
 def _shard_schema(table: pa.Table) -> pa.Schema:
     """``INSTANCE_SCHEMA`` plus the optional columns (``instance.OPTIONAL_SCHEMA``) when ``table``
     has a recovery row: a shard without one is written exactly as before they existed."""
-    names = table.schema.names
-    has_recovery = "recovery" in names and pc.any(pc.fill_null(table["recovery"], False)).as_py()
-    if not has_recovery:
-        return INSTANCE_SCHEMA
-    return FULL_SCHEMA
-
-
-def _rows_schema(rows: list[dict[str, Any]]) -> pa.Schema:
-    return FULL_SCHEMA if any(r.get("recovery") for r in rows) else INSTANCE_SCHEMA
+    has_recovery = (
+        "recovery" in table.schema.names and pc.any(pc.fill_null(table["recovery"], False)).as_py()
+    )
+    return FULL_SCHEMA if has_recovery else INSTANCE_SCHEMA
 
 
 def table_to_parquet_bytes(table: pa.Table) -> bytes:
@@ -245,8 +240,7 @@ class DatasetStore:
     def write_shard(self, key: str, rows: list[dict[str, Any]]) -> Path:
         """Write ``rows`` (dicts matching ``INSTANCE_SCHEMA``; missing fields are null) as one
         zstd Parquet shard, atomically. The same rows always give the same bytes."""
-        rows = list(rows)
-        table = pa.Table.from_pylist(rows, schema=_rows_schema(rows))
+        table = pa.Table.from_pylist(list(rows), schema=FULL_SCHEMA)
         return self.write_table(key, table)
 
     def write_table(self, key: str, table: pa.Table) -> Path:
@@ -259,8 +253,7 @@ class DatasetStore:
 
     def write_pending_shard(self, key: str, rows: list[dict[str, Any]]) -> Path:
         """``write_shard`` into the pending path: invisible to readers until ``publish_shard``."""
-        rows = list(rows)
-        table = pa.Table.from_pylist(rows, schema=_rows_schema(rows))
+        table = pa.Table.from_pylist(list(rows), schema=FULL_SCHEMA)
         return atomic_write_bytes(self.pending_shard_path(key), table_to_parquet_bytes(table))
 
     def publish_shard(self, key: str) -> Path:

@@ -278,20 +278,24 @@ def compute_metrics(
     scores = sample_scores(per_sample, valid)
     styles = np.asarray(run["styles"], dtype=object)
     overall = _block(per_sample, valid, run["seconds"])
-    per_style = {}
-    for s in [x for x in STYLES if x in set(run["styles"])] + sorted(
-        set(run["styles"]) - set(STYLES)
-    ):
-        m = styles == s
-        per_style[s] = _block({k: v[m] for k, v in per_sample.items()}, valid[m], run["seconds"][m])
+
+    def blocks(labels: np.ndarray, order: Sequence[str]) -> dict[str, dict]:
+        return {
+            g: _block({k: v[labels == g] for k, v in per_sample.items()},
+                      valid[labels == g], run["seconds"][labels == g])
+            for g in order
+        }  # fmt: skip
+
+    per_style = blocks(
+        styles,
+        [x for x in STYLES if x in set(run["styles"])] + sorted(set(run["styles"]) - set(STYLES)),
+    )
     per_source = {}
     if run.get("sources") is not None:  # traffic sources, the most samples first
-        sources = np.asarray(run["sources"], dtype=object)
-        for src, _ in Counter(run["sources"]).most_common():
-            m = sources == src
-            per_source[src] = _block(
-                {k: v[m] for k, v in per_sample.items()}, valid[m], run["seconds"][m]
-            )
+        per_source = blocks(
+            np.asarray(run["sources"], dtype=object),
+            [src for src, _ in Counter(run["sources"]).most_common()],
+        )
     secs = run["seconds"][~np.isnan(run["seconds"])]
     timing = {
         "mean_s": float(secs.mean()) if secs.size else float("nan"),

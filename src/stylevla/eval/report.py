@@ -320,8 +320,8 @@ def _source_cells(block: Mapping[str, Any] | None) -> list[str]:
 
 def source_md(names: Sequence[str], all_metrics: Sequence[Mapping[str, Any]]) -> str:
     """Per traffic source (``metrics["per_source"]``, from the export's scenario sources):
-    samples, Score, PSR, MR and ADE of each run; the sources of the first run that has them,
-    in its order (most samples first)."""
+    samples, Score, PSR, MR and ADE of each run; the sources in the order they first appear
+    (each run lists the most samples first)."""
     sources: list[str] = []
     for m in all_metrics:
         for src in m.get("per_source") or {}:

@@ -576,16 +576,11 @@ def export_dataset(
         _sample(row, view, horizon, seed, assignment[row["scenario_id"]], template, held_out_eval)
         for row in sel_rows
     ]
-    ambiguous = {
-        s["id"]
-        for s in samples
-        if s["split"] in drop_ambiguous and is_ambiguous(s["gaps"], ambiguity_tol)
-    }
-    sources = [
-        src for s, (_, src) in zip(samples, selected, strict=True) if s["id"] not in ambiguous
-    ]
-    kept_rows = [row for s, row in zip(samples, sel_rows, strict=True) if s["id"] not in ambiguous]
-    samples = [s for s in samples if s["id"] not in ambiguous]
+    samples, kept_pairs, ambiguous = _without_ambiguous(
+        samples, selected, drop_ambiguous, ambiguity_tol
+    )
+    sources = [src for _, src in kept_pairs]
+    kept_rows = [row for row, _ in kept_pairs]
     if not samples:
         raise ValueError(
             f"nothing to export from {data_dir}: all {len(ambiguous)} selected samples are "
@@ -599,15 +594,11 @@ def export_dataset(
     rec_samples = [
         _sample(row, view, horizon, seed, "train", template, held_out_eval) for row, _ in rec_train
     ]
-    rec_ambiguous = {
-        s["id"]
-        for s in rec_samples
-        if "train" in drop_ambiguous and is_ambiguous(s["gaps"], ambiguity_tol)
-    }
-    rec_keep = [i for i, s in enumerate(rec_samples) if s["id"] not in rec_ambiguous]
-    rec_samples = [rec_samples[i] for i in rec_keep]
-    rec_rows = [rec_train[i][0] for i in rec_keep]
-    sources += [rec_train[i][1] for i in rec_keep]
+    rec_samples, rec_pairs, rec_ambiguous = _without_ambiguous(
+        rec_samples, rec_train, drop_ambiguous, ambiguity_tol
+    )
+    rec_rows = [row for row, _ in rec_pairs]
+    sources += [src for _, src in rec_pairs]
     if counterfactual:
         for s, row in zip([*samples, *rec_samples], [*kept_rows, *rec_rows], strict=True):
             if s["split"] == "train":
@@ -616,6 +607,7 @@ def export_dataset(
     if extra or rec_samples:
         by_split["train"] = sorted(by_split["train"] + rec_samples + extra, key=lambda s: s["id"])
     factual_train = [s for s in by_split["train"] if not s.get("counterfactual")]
+    n_clean = len(samples)
     samples = [*samples, *rec_samples]
 
     _write_images(out_dir, samples, sources)
@@ -635,7 +627,7 @@ def export_dataset(
         )
         for split in SPLITS
     }
-    counts["exported"] = len(samples) - len(rec_samples)  # factual clean samples
+    counts["exported"] = n_clean  # factual clean samples
     counts["counterfactual"] = {
         "train": len(extra),
         "by_style": {st: sum(1 for s in extra if s["style"] == st) for st in STYLES},
@@ -691,6 +683,22 @@ def export_dataset(
     return {
         k: v for k, v in summary.items() if k not in ("scenarios", "template", "scenario_sources")
     }
+
+
+def _without_ambiguous(
+    samples: list[dict[str, Any]],
+    pairs: list[tuple[dict[str, Any], str]],
+    drop_ambiguous: Sequence[str],
+    tol: float,
+) -> tuple[list[dict[str, Any]], list[tuple[dict[str, Any], str]], set[str]]:
+    """``samples`` and their parallel (row, image source) ``pairs`` without the ambiguous
+    samples of the splits in ``drop_ambiguous`` (``dataset.ambiguity.is_ambiguous`` at ``tol``),
+    and the dropped ids."""
+    ambiguous = {
+        s["id"] for s in samples if s["split"] in drop_ambiguous and is_ambiguous(s["gaps"], tol)
+    }
+    keep = [i for i, s in enumerate(samples) if s["id"] not in ambiguous]
+    return [samples[i] for i in keep], [pairs[i] for i in keep], ambiguous
 
 
 def _traffic_sources(store: DatasetStore, rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:
