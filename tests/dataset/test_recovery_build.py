@@ -18,16 +18,31 @@ from stylevla.dataset.store import DatasetStore
 from ..conftest import write_straight_road
 
 FAST = BuildConfig(samples=100, occlusion=False)
-#: sha256 of the shard and filter.json that ``build_dataset([road], out, FAST, workers=0)``
-#: wrote for ``write_straight_road(heading=0, ego_v=8, lanes=1)`` before recovery rollouts existed
-#: (commit 18c5fa9). Regenerate (only after a deliberate change of what a build writes, with a
-#: new BUILD_VERSION) by running that build and hashing the two files.
-GOLDEN_SHARD = "33b002a4be49031a13191b5d963cd17b1a0d697de536967fa75b2518f9b574ff"
+#: sha256 of the shard's content (``_content_sha``: its Arrow schema and rows) and of filter.json
+#: that ``build_dataset([road], out, FAST, workers=0)`` wrote for
+#: ``write_straight_road(heading=0, ego_v=8, lanes=1)`` before recovery rollouts existed
+#: (commit 18c5fa9). The shard's content, not its bytes: a Parquet file names the pyarrow that
+#: wrote it (``created_by``), so its bytes change with the library, not with the build.
+#: Regenerate (only after a deliberate change of what a build writes, with a new BUILD_VERSION)
+#: by running that build and hashing as below.
+GOLDEN_SHARD = "f03f86a0f3773166df46333702e80888b12932d38a1884aa5fafeb6bdfea1c75"
 GOLDEN_FILTER = "76f41681526c3f49bd31161f2ec18d6d6e7c1311a816b5c645fc4a8d951d8b83"
 
 
 def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _content_sha(shard: Path) -> str:
+    """sha256 of a shard's schema (names and types) and rows, as JSON: what the build wrote,
+    independent of the Parquet writer's version string."""
+    table = pq.read_table(shard)
+    text = json.dumps(
+        {"schema": [[f.name, str(f.type)] for f in table.schema], "rows": table.to_pylist()},
+        sort_keys=True,
+        default=repr,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +64,9 @@ def built(tmp_path_factory, road) -> dict[int, Path]:
     return out
 
 
-def test_without_recovery_the_shards_and_filter_are_byte_identical_to_before(built):
+def test_without_recovery_the_shard_content_and_filter_are_identical_to_before(built):
     shards = sorted((built[0] / "instances").glob("*.parquet"))
-    assert [_sha(p) for p in shards] == [GOLDEN_SHARD]
+    assert [_content_sha(p) for p in shards] == [GOLDEN_SHARD]
     assert _sha(built[0] / "filter.json") == GOLDEN_FILTER
     assert not set(OPTIONAL_SCHEMA.names) & set(pq.read_schema(shards[0]).names)
     manifest = json.loads((built[0] / "manifest.json").read_text())
