@@ -10,6 +10,8 @@ image_size: 96
 image_crop: null          # e.g. [0.175, 0.0, 0.825, 0.65]: the road ahead only (measured: no gain)
 cruise_gate: true         # exact velocity keeping where the gate says so (docs/compact.md)
 mirror_prob: 0.0          # left-right mirror augmentation (measured: no gain on Score)
+style_heads: false        # one decoder head per style, the command picks the head (docs/compact.md)
+style_targets: all        # style heads: each state trains every style's head (all) or its own (own)
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4

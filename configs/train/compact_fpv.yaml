@@ -7,6 +7,8 @@ horizon: 3.0
 out_dir: runs/compact_fpv
 variant: reg+pikc         # or reg (ablation)
 image_size: 96
+style_heads: false        # one decoder head per style, the command picks the head (docs/compact.md)
+style_targets: all        # style heads: each state trains every style's head (all) or its own (own)
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4

@@ -177,3 +177,55 @@ def test_ablation_trains_each_variant_once_and_writes_one_table(compact_export, 
     stamp = (tmp_path / "abl" / "runs" / "reg" / "final" / "model.pt").stat().st_mtime_ns
     run_ablation(CONFIG, ["reg", "reg+pikc"], [None], overrides, tmp_path / "abl")
     assert (tmp_path / "abl" / "runs" / "reg" / "final" / "model.pt").stat().st_mtime_ns == stamp
+
+
+def test_style_heads_learn_every_styles_future_and_answer_by_the_command(compact_export, tmp_path):
+    from stylevla.compact.data import load_image, load_split
+    from stylevla.compact.text import CommandEncoder
+    from stylevla.compact.train import _style_tensors, _tensors
+    from stylevla.export.prompts import counterfactual_command, with_command
+    from stylevla.styles import STYLES
+
+    split = load_split(compact_export, "train", 32)
+    samples = load_samples(compact_export, "train")
+    data = _tensors(split, CommandEncoder(), 6)
+    both = _style_tensors(data, split, 6, "all")
+    own = _style_tensors(data, split, 6, "own")
+    assert own.style_avail.sum(dim=1).eq(1).all()  # "own": the commanded style's head only
+    assert both.style_avail.sum() > own.style_avail.sum()  # "all": the other styles' too
+    for i, s in enumerate(samples):
+        j = STYLES.index(s.meta["style"])
+        assert int(both.style_idx[i]) == j and bool(both.style_avail[i, j])
+        assert torch.equal(both.style_target[i, j], data.target[i])  # its own: the answer
+        for k, style in enumerate(STYLES):  # the others: the export's style_futures
+            future = s.meta["style_futures"].get(style)
+            if k != j and future is not None:
+                assert np.allclose(both.style_target[i, k].numpy(), future, atol=1e-5)
+
+    run = main_train(
+        CONFIG,
+        compact_overrides(compact_export, tmp_path / "heads", style_heads="true", max_steps=60),
+    )
+    log = read_log(run / "train_log.jsonl")
+    style_loss = [r["loss_style"] for r in log]
+    assert np.mean(style_loss[-2:]) < np.mean(style_loss[:2])  # the classifier learns the words
+    assert all(0.0 <= r["val_style_acc"] <= 1.0 for r in log if "val_ade" in r)
+    runner = CompactRunner(run)
+    assert runner.model.config.style_heads
+    sample = load_samples(compact_export, "test")[0]
+    answers = {}
+    for style in ("sporty", "safety"):
+        command = counterfactual_command(style, sample.id, 0)
+        prompt = with_command(sample.prompt, sample.meta["command"], command)
+        answers[style] = runner.answer_arrays([prompt], [load_image(sample.image_path, 32)])[0]
+        assert parse_answer(answers[style], 3.0).ok
+    assert answers["sporty"] != answers["safety"]  # another command, another head's answer
+    model, norm, encoder = load_model(run)
+    save_model(
+        tmp_path / "copy",
+        model,
+        norm,
+        encoder,
+        load_compact_config(None, [f"export_dir={compact_export}"]),
+    )
+    assert CompactRunner(tmp_path / "copy").predict(sample) == runner.predict(sample)

@@ -10,6 +10,7 @@ from PIL import Image
 
 from stylevla.compact.data import image_array
 from stylevla.compact.model import (
+    N_STYLES,
     CompactModelConfig,
     CompactVLA,
     apply_cruise,
@@ -92,6 +93,32 @@ def test_the_gate_does_not_change_how_the_regression_is_initialised_or_trained()
     gate.sum().backward()  # the gate's loss reaches only the gate
     assert all(p.grad is None for n, p in gated.named_parameters() if not n.startswith("gate."))
     assert all(p.grad is not None for p in gated.gate.parameters())
+
+
+def test_style_heads_answer_with_the_head_the_command_classifier_picks():
+    torch.manual_seed(0)
+    model = CompactVLA(CompactModelConfig(style_heads=True)).eval()
+    image = torch.randint(0, 256, (3, 3, 96, 96), dtype=torch.uint8)
+    state = torch.randn(3, STATE_VECTOR_DIM)
+    text = torch.randn(3, TEXT_DIM)
+    with torch.no_grad():
+        heads = model.style_outputs(image, text, state)
+        assert heads.residual.shape == (3, N_STYLES, 6, 5) and heads.gate.shape == (3, N_STYLES)
+        assert heads.style_logits.shape == (3, N_STYLES)
+        # the heads do not read the command: another text changes the mix, not the heads
+        other = model.style_outputs(image, torch.randn(3, TEXT_DIM), state)
+        assert torch.equal(other.residual, heads.residual)
+        assert not torch.allclose(other.style_logits, heads.style_logits)
+        # a confident classifier answers with its style's head, residual and gate alike
+        last = model.text[-1]
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([0.0, 0.0, 0.0, 50.0, 0.0]))
+        residual, gate = model.outputs(image, text, state)
+    assert torch.allclose(residual, heads.residual[:, 3], atol=1e-5)
+    assert torch.allclose(gate, heads.gate[:, 3], atol=1e-5)
+    plain = CompactVLA(CompactModelConfig())
+    with pytest.raises(ValueError, match="style_heads"):
+        plain.style_outputs(image, text, state)
 
 
 def test_the_folded_network_answers_as_the_trained_one_on_channels_last_frames():

@@ -6,7 +6,9 @@ template) → state vector + current speed + command embedding;
 frame → uint8 (3, S, S). ``load_split`` applies it to every sample of ``llava_{split}.json``
 and keeps the result as arrays in memory (a few thousand samples are a few hundred MB at most),
 cached as ``.npz`` in ``cache_dir`` so resumed runs and ablation variants do not decode the
-frames again. Targets are the answer's (T, 5) states (``parse_answer_strict``).
+frames again. Targets are the answer's (T, 5) states (``parse_answer_strict``), and, for the
+style heads, every style's future from the same state (``meta.style_futures``, NaN where a
+style has none).
 """
 
 from __future__ import annotations
@@ -27,12 +29,13 @@ from stylevla.export.llava import META_NAME, export_template
 from stylevla.export.prompt_parse import ParsedPrompt, parse_prompt
 from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
 from stylevla.kinematics import fit_yaw_rate, fit_yaw_rates
+from stylevla.styles import STYLES
 
 #: Bound of the history's fitted yaw rate used by the motion prior (rad/s): a noisy fit on a
 #: slow vehicle must not make the prior spin.
 MAX_PRIOR_YAW_RATE = 1.0
-#: Bumped when the cached arrays change meaning.
-CACHE_VERSION = 2
+#: Bumped when the cached arrays change meaning (3: every style's future, ``style_targets``).
+CACHE_VERSION = 3
 
 
 #: (left, top, right, bottom) fractions of a frame.
@@ -118,6 +121,8 @@ class CompactSplit:
     inputs: CompactBatch
     targets: np.ndarray  #: (N, T, 5) physical ``[x, y, v, a, heading]``
     current: np.ndarray  #: (N, 5) current ego state in the ego frame
+    #: (N, len(STYLES), T, 5) every style's future from the same state (NaN where missing)
+    style_targets: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -140,7 +145,25 @@ class CompactSplit:
             ),
             targets=self.targets[:n],
             current=self.current[:n],
+            style_targets=None if self.style_targets is None else self.style_targets[:n],
         )
+
+
+def style_target_array(metas: Sequence[dict], steps: int) -> np.ndarray:
+    """(N, len(STYLES), steps, 5) float32: each sample's ``style_futures`` (the export's every
+    style's choice from this state, ego frame) in ``STYLES`` order, NaN for a style without one
+    or with fewer than ``steps`` states."""
+    out = np.full((len(metas), len(STYLES), steps, 5), np.nan, dtype=np.float32)
+    for i, meta in enumerate(metas):
+        futures = meta.get("style_futures") or {}
+        for j, style in enumerate(STYLES):
+            rows = futures.get(style)
+            if rows is None:
+                continue
+            arr = np.asarray(rows, dtype=np.float32).reshape(-1, 5)
+            if len(arr) >= steps:
+                out[i, j] = arr[:steps]
+    return out
 
 
 #: Fields of a split kept as lists of strings (saved as string arrays).
@@ -152,6 +175,8 @@ def _write_cache(split: CompactSplit, path: Path) -> None:
     """``split`` as one ``.npz`` (atomically: a temp file, then rename), one array per field."""
     arrays = {f: getattr(split.inputs, f) for f in _BATCH_FIELDS}
     arrays.update(ids=split.ids, styles=split.styles, targets=split.targets, current=split.current)
+    if split.style_targets is not None:
+        arrays["style_targets"] = split.style_targets
     arrays = {k: np.array(v) if k in _TEXT_FIELDS else v for k, v in arrays.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
@@ -169,6 +194,7 @@ def _read_cache(path: Path) -> CompactSplit:
         inputs=CompactBatch(**{f: get[f] for f in _BATCH_FIELDS}),
         targets=get["targets"],
         current=get["current"],
+        style_targets=get.get("style_targets"),
     )
 
 
@@ -205,14 +231,16 @@ def load_split(
         images.append(load_image(s.image_path, image_size, crop))
         if progress is not None:
             progress(i + 1, len(samples))
+    targets = np.stack([parse_answer_strict(s.answer) for s in samples]).astype(np.float32)
     out = CompactSplit(
         ids=[s.id for s in samples],
         styles=[str(s.meta.get("style", "")) for s in samples],
         inputs=encode_inputs([s.prompt for s in samples], images, export_template(export_dir)),
-        targets=np.stack([parse_answer_strict(s.answer) for s in samples]).astype(np.float32),
+        targets=targets,
         current=np.array(
             [s.meta.get("current_state") or [0, 0, 0, 0, 0] for s in samples], dtype=np.float32
         ),
+        style_targets=style_target_array([s.meta for s in samples], targets.shape[1]),
     )
     if cache is not None:
         _write_cache(out, cache)

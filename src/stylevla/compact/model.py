@@ -23,7 +23,16 @@ Design:
   says so the answer is the exact velocity-keeping profile (``v = v0``, ``a = 0``), the
   positions and headings still the regression's;
 - ``image_crop``: the part of the frame the CNN sees, as fractions (left, top, right, bottom),
-  e.g. the road ahead of a heading-up BEV at a finer resolution than the whole frame gives.
+  e.g. the road ahead of a heading-up BEV at a finer resolution than the whole frame gives;
+- style heads (``style_heads``): the command stops being one more input of the decoder and
+  becomes a choice between its outputs. The decoder (and the cruise gate) read the frame and
+  the state only and give one answer per style (``styles.STYLES`` order, one head each); the
+  command embedding goes to a small classifier whose softmax over the five styles mixes the
+  heads' residuals and gate logits. Trained on every style's future from the same state
+  (``style_futures``, which every exported sample carries), each state teaches all five heads,
+  including the states where they agree; the classifier learns the wording alone. A command
+  can then change the answer only by what the heads learned the styles change, and an unseen
+  wording still lands on a style (or between two).
 """
 
 from __future__ import annotations
@@ -37,6 +46,7 @@ from stylevla.compact.prompt_inputs import HISTORY_FEATURES, STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 from stylevla.dataset.instance import HISTORY_STEPS
 from stylevla.kinematics import FUTURE_DT, ctrv_arc, wrap_angle
+from stylevla.styles import STYLES
 
 #: Floor of a state feature's std, and the range standardised features are clipped to: a
 #: feature (nearly) constant in training (a rare agent type, a goal flag) must not turn into a
@@ -73,6 +83,7 @@ class CompactModelConfig:
     cruise_gate: bool = True
     image_crop: tuple[float, float, float, float] | None = None
     decoder: str = "states"  #: "states" (residual states) or "kinematic" (a, ω controls)
+    style_heads: bool = False  #: one decoder head per style, mixed by a command classifier
 
     def __post_init__(self) -> None:
         if self.decoder not in DECODERS:
@@ -112,6 +123,25 @@ FRAME_MEMORY_FORMAT = torch.channels_last
 
 #: Width of the cruise gate's hidden layer.
 GATE_HIDDEN = 64
+#: Number of style heads (``styles.STYLES``, in that order).
+N_STYLES = len(STYLES)
+
+
+@dataclass
+class StyleOutputs:
+    """Every head's output of a style-heads model (``CompactVLA.style_outputs``)."""
+
+    residual: Tensor  #: (B, N_STYLES, T, k) normalised residual (or controls) per style
+    gate: Tensor | None  #: (B, N_STYLES) cruise-gate logit per style, None without a gate
+    style_logits: Tensor  #: (B, N_STYLES) the command classifier's logits
+
+    def mixed(self) -> tuple[Tensor, Tensor | None]:
+        """The heads mixed by the classifier's softmax: residual (B, T, k), gate logit (B,)."""
+        p = torch.softmax(self.style_logits.float(), dim=-1).to(self.residual.dtype)
+        residual = (p[:, :, None, None] * self.residual).sum(dim=1)
+        gate = None if self.gate is None else (p * self.gate).sum(dim=1)
+        return residual, gate
+
 
 #: A 2 Hz answer "keeps its speed" when every acceleration and every speed change is below
 #: these (answers carry 2 decimals, so the planner's exact velocity keeping reads as 0.00).
@@ -240,20 +270,23 @@ class CompactVLA(nn.Module):
             *layers, nn.Linear(c_in * 36, cfg.vision_dim), nn.ReLU(), nn.Dropout(cfg.dropout)
         )
         self.text = nn.Sequential(nn.Linear(TEXT_DIM, cfg.text_dim), nn.ReLU())
+        if cfg.style_heads:  # the command picks a head; it is no input of the decoder
+            self.text.append(nn.Dropout(cfg.dropout))
+            self.text.append(nn.Linear(cfg.text_dim, N_STYLES))
         self.state = nn.Sequential(
             nn.Linear(cfg.state_dim, cfg.state_hidden),
             nn.ReLU(),
             nn.Linear(cfg.state_hidden, cfg.state_hidden),
             nn.ReLU(),
         )
-        fused = cfg.vision_dim + cfg.text_dim + cfg.state_hidden
+        fused = cfg.vision_dim + cfg.state_hidden + (0 if cfg.style_heads else cfg.text_dim)
         self.decoder = nn.Sequential(
             nn.Linear(fused, cfg.hidden),
             nn.ReLU(),
             nn.Dropout(cfg.dropout),
             nn.Linear(cfg.hidden, cfg.hidden),
             nn.ReLU(),
-            nn.Linear(cfg.hidden, cfg.horizon_steps * self.outputs_per_step),
+            nn.Linear(cfg.hidden, self.heads * cfg.horizon_steps * self.outputs_per_step),
         )
         self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
         self.register_buffer("state_std", torch.ones(cfg.state_dim))
@@ -261,8 +294,13 @@ class CompactVLA(nn.Module):
         if cfg.cruise_gate:  # on a forked RNG: the dropout masks of training stay as without it
             with torch.random.fork_rng():
                 self.gate = nn.Sequential(
-                    nn.Linear(fused, GATE_HIDDEN), nn.ReLU(), nn.Linear(GATE_HIDDEN, 1)
+                    nn.Linear(fused, GATE_HIDDEN), nn.ReLU(), nn.Linear(GATE_HIDDEN, self.heads)
                 )
+
+    @property
+    def heads(self) -> int:
+        """Decoder heads: one per style with ``style_heads``, else one."""
+        return N_STYLES if self.config.style_heads else 1
 
     @property
     def outputs_per_step(self) -> int:
@@ -298,22 +336,41 @@ class CompactVLA(nn.Module):
         (B, STATE_VECTOR_DIM) raw. Returns the normalised residual (B, T, 5) and the cruise gate's
         logit (B,) (None without a gate). The frame goes to the convolutions channels-last
         (on a CPU about 1.4× faster to train and ~2× faster to answer a batch than NCHW)."""
-        image = image.contiguous(memory_format=FRAME_MEMORY_FORMAT)
-        if image.dtype == torch.uint8:
-            image = image.float() / 255.0
-        z = torch.cat(
-            [
-                self.vision(image),
-                self.text(text.float()),
-                self.state(
-                    ((state.float() - self.state_mean) / self.state_std).clamp(-Z_CLIP, Z_CLIP)
-                ),
-            ],
-            dim=-1,
-        )
+        if self.config.style_heads:
+            return self.style_outputs(image, text, state).mixed()
+        z = self._fused(image, state, self.text(text.float()))
         residual = self.decoder(z).reshape(-1, self.config.horizon_steps, self.outputs_per_step)
         gate = None if self.gate is None else self.gate(z.detach()).reshape(-1)
         return residual, gate
+
+    def style_outputs(self, image: Tensor, text: Tensor, state: Tensor) -> StyleOutputs:
+        """Every style head's residual and gate logit, and the command classifier's logits
+        (``style_heads`` models only; inputs as ``outputs``)."""
+        if not self.config.style_heads:
+            raise ValueError("style_outputs needs a model with style_heads")
+        z = self._fused(image, state)
+        cfg = self.config
+        return StyleOutputs(
+            residual=self.decoder(z).reshape(
+                -1, N_STYLES, cfg.horizon_steps, self.outputs_per_step
+            ),
+            gate=None if self.gate is None else self.gate(z.detach()),
+            style_logits=self.text(text.float()),
+        )
+
+    def _fused(self, image: Tensor, state: Tensor, text_features: Tensor | None = None) -> Tensor:
+        """Vision, (text) and state features side by side; the frame goes to the convolutions
+        channels-last."""
+        image = image.contiguous(memory_format=FRAME_MEMORY_FORMAT)
+        if image.dtype == torch.uint8:
+            image = image.float() / 255.0
+        parts = [self.vision(image)]
+        if text_features is not None:
+            parts.append(text_features)
+        parts.append(
+            self.state(((state.float() - self.state_mean) / self.state_std).clamp(-Z_CLIP, Z_CLIP))
+        )
+        return torch.cat(parts, dim=-1)
 
     def forward(self, image: Tensor, text: Tensor, state: Tensor) -> Tensor:
         """The normalised residual (B, T, 5) of ``outputs``."""

@@ -59,7 +59,8 @@ class CompactRunner(Runner):
                 "horizon_steps": cfg.horizon_steps,
                 "parameters": sum(p.numel() for p in self.model.parameters()),
                 "decoding": "deterministic regression (no sampling)"
-                + (", cruise gate" if cfg.cruise_gate else ""),
+                + (", cruise gate" if cfg.cruise_gate else "")
+                + (", style heads mixed by the command" if cfg.style_heads else ""),
                 "image_crop": None if cfg.image_crop is None else list(cfg.image_crop),
             },
         )

@@ -21,7 +21,13 @@ Design:
   with the other side of the road), so the CNN learns road geometry from twice the layouts;
   drawn from the checkpointed torch RNG, so resume and ablation order are unchanged;
 - ``time_limit_min`` stops a run at a wall-clock budget and still writes ``final/`` (the
-  issue's "trained on this CPU in ≤ 15 minutes" is a setting, not a hope).
+  issue's "trained on this CPU in ≤ 15 minutes" is a setting, not a hope);
+- style heads (``style_heads``, ``model.CompactVLA``): the hybrid loss is taken over every
+  (sample, style) pair whose future the export has (``style_targets: all``: each state teaches
+  all five heads; ``own``: only the commanded style's head, the control without counterfactual
+  supervision), the cruise gate per head likewise, and the command classifier is trained with
+  cross-entropy against the commanded style (``style_weight``), logged as ``loss_style`` with
+  ``val_style_acc`` each epoch.
 """
 
 from __future__ import annotations
@@ -43,6 +49,7 @@ import torch
 from stylevla.compact.data import CompactSplit, load_split
 from stylevla.compact.model import (
     CURRENT_ACCEL_INDEX,
+    N_STYLES,
     CompactModelConfig,
     CompactVLA,
     apply_cruise,
@@ -57,6 +64,7 @@ from stylevla.eval.metrics import per_sample_metrics
 from stylevla.export.llava import export_template, read_export_meta
 from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate, load_template, save_template
 from stylevla.kinematics import FUTURE_DT
+from stylevla.styles import STYLES
 from stylevla.train.config import COMPACT_MODEL, config_from_dict, load_config_dict
 from stylevla.train.data import NORMALIZER_NAME, Normalizer
 from stylevla.train.figures import plot_train_dynamics, read_log
@@ -96,6 +104,11 @@ class CompactConfig:
     cruise_gate: bool = CompactModelConfig.cruise_gate
     image_crop: tuple[float, float, float, float] | None = CompactModelConfig.image_crop
     decoder: str = CompactModelConfig.decoder
+    style_heads: bool = CompactModelConfig.style_heads
+    #: which style heads a sample trains: ``all`` the styles whose future the export has from
+    #: its state, ``own`` only the commanded one (style heads only)
+    style_targets: Literal["all", "own"] = "all"
+    style_weight: float = 1.0  #: weight of the command classifier's cross-entropy
     # ---- optimisation
     lr: float = 2e-3
     w_lr: float = 1e-2  #: learnable log-variance w_reg
@@ -133,6 +146,8 @@ class CompactConfig:
             raise ValueError("either epochs or max_steps must be > 0")
         if not 0.0 <= self.mirror_prob <= 1.0:
             raise ValueError(f"mirror_prob must be in [0, 1], got {self.mirror_prob}")
+        if self.style_targets not in ("all", "own"):
+            raise ValueError(f"style_targets must be 'all' or 'own', got {self.style_targets!r}")
         if self.subset is not None and self.subset <= 0:
             raise ValueError(f"subset must be > 0 or null, got {self.subset}")
         steps = self.horizon / FUTURE_DT
@@ -169,6 +184,10 @@ def load_compact_config(path: str | os.PathLike[str] | None, overrides=()) -> Co
 
 
 # --------------------------------------------------------------------------- tensors
+def _no_tensor() -> torch.Tensor:
+    return torch.empty(0)
+
+
 @dataclass
 class _Tensors:
     images: torch.Tensor
@@ -181,9 +200,55 @@ class _Tensors:
     speeds: torch.Tensor
     yaw_rates: torch.Tensor
     cruise: torch.Tensor  #: (N,) float 1 where the answer keeps its speed exactly
+    # ---- style heads only (empty otherwise)
+    #: (N,) long, the commanded style (index in ``STYLES``)
+    style_idx: torch.Tensor = dataclasses.field(default_factory=_no_tensor)
+    #: (N, S, T, 5) every style's future; (N, S) bool, the heads this sample trains
+    style_target: torch.Tensor = dataclasses.field(default_factory=_no_tensor)
+    style_avail: torch.Tensor = dataclasses.field(default_factory=_no_tensor)
+    #: normalised residuals of ``style_target``; (N, S) float, ``cruise_mask`` per style
+    style_target_norm: torch.Tensor = dataclasses.field(default_factory=_no_tensor)
+    style_cruise: torch.Tensor = dataclasses.field(default_factory=_no_tensor)
 
     def take(self, idx: torch.Tensor) -> _Tensors:
-        return _Tensors(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
+        return _Tensors(
+            *(
+                v[idx] if len(v) else v
+                for v in (getattr(self, f.name) for f in dataclasses.fields(self))
+            )
+        )
+
+
+def _style_index(styles: list[str]) -> torch.Tensor:
+    """(N,) index in ``STYLES`` of each sample's commanded style."""
+    unknown = sorted(set(styles) - set(STYLES))
+    if unknown:
+        raise ValueError(f"style heads need samples of the styles {STYLES}, found {unknown}")
+    return torch.tensor([STYLES.index(s) for s in styles], dtype=torch.long)
+
+
+def _style_tensors(data: _Tensors, split: CompactSplit, steps: int, which: str) -> _Tensors:
+    """``data`` with the style heads' targets: every style's future from the sample's state
+    (``CompactSplit.style_targets``; the commanded style's is the answer itself), trained where
+    present (``which == "all"``) or for the commanded style only (``"own"``)."""
+    if split.style_targets is None:
+        raise ValueError("style heads need every style's future (re-export, or clear the cache)")
+    idx = _style_index(split.styles)
+    target = torch.from_numpy(split.style_targets[:, :, :steps]).float()
+    avail = ~torch.isnan(target).flatten(2).any(dim=-1)
+    rows = torch.arange(len(idx))
+    target = torch.where(torch.isnan(target), data.prior[:, None], target)
+    target[rows, idx] = data.target
+    avail[rows, idx] = True
+    if which == "own":
+        avail = torch.nn.functional.one_hot(idx, N_STYLES).bool()
+    return dataclasses.replace(
+        data,
+        style_idx=idx,
+        style_target=target,
+        style_avail=avail,
+        style_cruise=cruise_mask(target.flatten(0, 1)).float().reshape(len(idx), N_STYLES),
+    )
 
 
 def _tensors(split: CompactSplit, encoder: CommandEncoder, steps: int) -> _Tensors:
@@ -208,6 +273,8 @@ def _tensors(split: CompactSplit, encoder: CommandEncoder, steps: int) -> _Tenso
 
 def _normalise(data: _Tensors, norm: Normalizer) -> _Tensors:
     data.target_norm = norm.normalize(data.target - data.prior).float()
+    if len(data.style_target):
+        data.style_target_norm = norm.normalize(data.style_target - data.prior[:, None]).float()
     return data
 
 
@@ -227,6 +294,11 @@ def _mirrored(batch: _Tensors, flip: torch.Tensor, norm: Normalizer) -> _Tensors
         states=torch.where(f, batch.states * _MIRROR_STATE, batch.states),
         prior=torch.where(f.unsqueeze(-1), batch.prior * _MIRROR_OUT, batch.prior),
         target=torch.where(f.unsqueeze(-1), batch.target * _MIRROR_OUT, batch.target),
+        style_target=(
+            torch.where(f[..., None, None], batch.style_target * _MIRROR_OUT, batch.style_target)
+            if len(batch.style_target)
+            else batch.style_target
+        ),
         current=torch.where(f, batch.current * _MIRROR_OUT, batch.current),
         yaw_rates=torch.where(flip, -batch.yaw_rates, batch.yaw_rates),
     )
@@ -260,6 +332,26 @@ def _decoded(model: CompactVLA, norm: Normalizer, raw, prior, states, speeds, ya
 def _answer_states(model, norm, raw, gate, prior, states, speeds, yaw_rates) -> torch.Tensor:
     """The decoded states, velocity keeping where the gate is on."""
     return apply_cruise(_decoded(model, norm, raw, prior, states, speeds, yaw_rates), gate, speeds)
+
+
+def _style_head_batch(model: CompactVLA, batch: _Tensors, style_weight: float):
+    """What one training step of a style-heads model fits: the residuals and gate logits of the
+    (sample, style) pairs the batch trains (``style_avail``), their targets, the rows of
+    ``batch`` they belong to (prior, state, speed, yaw rate, current state per pair), and the
+    command classifier's cross-entropy times ``style_weight``."""
+    out = model.style_outputs(batch.images, batch.text, batch.states)
+    sel = batch.style_avail
+    sample = torch.arange(len(sel))[:, None].expand_as(sel)[sel]
+    rows = batch.take(sample)
+    loss_style = torch.nn.functional.cross_entropy(out.style_logits, batch.style_idx)
+    return (
+        out.residual[sel],
+        None if out.gate is None else out.gate[sel],
+        batch.style_target_norm[sel],
+        batch.style_cruise[sel],
+        rows,
+        {"loss_style": style_weight * loss_style},
+    )
 
 
 # --------------------------------------------------------------------------- saving
@@ -348,6 +440,7 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
         pred = _answer_states(
             model, norm, raw, gate, val.prior, val.states, val.speeds, val.yaw_rates
         )
+        logits = model.text(val.text.float()) if model.config.style_heads else None
     model.train()
     m = per_sample_metrics(
         pred.numpy().astype(np.float64),
@@ -358,6 +451,8 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
     out = {f"val_{k}": float(np.mean(m[k])) for k in ("ade", "fde", "psr", "mr", "kce")}
     if gate is not None:
         out["val_cruise_acc"] = float(((gate > 0).float() == val.cruise).float().mean())
+    if logits is not None:
+        out["val_style_acc"] = float((logits.argmax(-1) == val.style_idx).float().mean())
     return out
 
 
@@ -434,10 +529,15 @@ def train_compact(
     encoder.warm(train_split.inputs.commands + (val_split.inputs.commands if val_split else []))
     encoder.save(run_dir / EMBEDDINGS_NAME)
     data = _tensors(train_split, encoder, steps_t)
+    val = _tensors(val_split, encoder, steps_t) if val_split is not None else None
+    if cfg.style_heads:
+        data = _style_tensors(data, train_split, steps_t, cfg.style_targets)
+        if val is not None:
+            val = _style_tensors(val, val_split, steps_t, "own")
     norm = Normalizer(per_step=cfg.normalize_per_step).fit((data.target - data.prior).numpy())
     norm.save(run_dir / NORMALIZER_NAME)
     data = _normalise(data, norm)
-    val = _normalise(_tensors(val_split, encoder, steps_t), norm) if val_split is not None else None
+    val = _normalise(val, norm) if val is not None else None
 
     torch.manual_seed(cfg.seed)
     model = CompactVLA(cfg.model_config())
@@ -491,27 +591,31 @@ def train_compact(
             batch = data.take(idx)
             if cfg.mirror_prob > 0:
                 batch = _mirrored(batch, torch.rand(len(idx)) < cfg.mirror_prob, norm)
-            pred, gate = model.outputs(batch.images, batch.text, batch.states)
-            phys = _decoded(
-                model, norm, pred, batch.prior, batch.states, batch.speeds, batch.yaw_rates
-            )
+            if cfg.style_heads:
+                pred, gate, target_norm, cruise, rows, extra = _style_head_batch(
+                    model, batch, cfg.style_weight
+                )
+            else:
+                pred, gate = model.outputs(batch.images, batch.text, batch.states)
+                target_norm, cruise, rows, extra = batch.target_norm, batch.cruise, batch, {}
+            phys = _decoded(model, norm, pred, rows.prior, rows.states, rows.speeds, rows.yaw_rates)
             if model.config.decoder != "states":  # the loss reads normalised residual states
-                pred = norm.normalize(phys - batch.prior).float()
+                pred = norm.normalize(phys - rows.prior).float()
             loss, logs = loss_fn(
                 pred_states=pred,
-                target_states=batch.target_norm,
-                current_state=batch.current,
+                target_states=target_norm,
+                current_state=rows.current,
                 pred_states_phys=phys,
             )
+            logs = {**logs, "loss_hybrid": logs["loss_total"]}
+            for name, term in extra.items():
+                loss = loss + term
+                logs[name] = float(term.detach())
             if gate is not None:
-                loss_gate = torch.nn.functional.binary_cross_entropy_with_logits(gate, batch.cruise)
+                loss_gate = torch.nn.functional.binary_cross_entropy_with_logits(gate, cruise)
                 loss = loss + cfg.gate_weight * loss_gate
-                logs = {
-                    **logs,
-                    "loss_hybrid": logs["loss_total"],
-                    "loss_gate": float(loss_gate.detach()),
-                    "loss_total": float(loss.detach()),
-                }
+                logs["loss_gate"] = float(loss_gate.detach())
+            logs["loss_total"] = float(loss.detach())
             opt.zero_grad(set_to_none=True)
             loss.backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(reg_params, cfg.max_grad_norm)
