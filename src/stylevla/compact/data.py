@@ -179,7 +179,8 @@ def _write_cache(split: CompactSplit, path: Path) -> None:
         arrays["style_targets"] = split.style_targets
     arrays = {k: np.array(v) if k in _TEXT_FIELDS else v for k, v in arrays.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
+    # one temp file per writer: runs side by side may share a cache folder
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
     np.savez(tmp, **arrays)
     os.replace(tmp, path)
 
