@@ -229,3 +229,33 @@ def test_style_heads_learn_every_styles_future_and_answer_by_the_command(compact
         load_compact_config(None, [f"export_dir={compact_export}"]),
     )
     assert CompactRunner(tmp_path / "copy").predict(sample) == runner.predict(sample)
+
+
+def test_style_other_share_keeps_the_own_pairs_and_a_share_of_the_others(compact_export):
+    from stylevla.compact.data import load_split
+    from stylevla.compact.model import CompactModelConfig, CompactVLA
+    from stylevla.compact.text import CommandEncoder
+    from stylevla.compact.train import _style_head_batch, _style_tensors, _tensors
+    from stylevla.train.data import Normalizer
+
+    split = load_split(compact_export, "train", 32)
+    data = _tensors(split, CommandEncoder(), 6)
+    data = _style_tensors(data, split, 6, "all")
+    data.style_target_norm = (
+        Normalizer()
+        .fit((data.target - data.prior).numpy())
+        .normalize(data.style_target - data.prior[:, None])
+    )
+    model = CompactVLA(CompactModelConfig(style_heads=True, image_size=32, channels=(8, 8, 8, 8)))
+    n = len(split)
+    counts = {}
+    for share in (0.0, 0.5, 1.0):
+        torch.manual_seed(0)
+        pred, _, target, _, rows, extra = _style_head_batch(model, data, 1.0, share)
+        counts[share] = len(pred)
+        assert len(target) == len(pred) == len(rows.prior) and "loss_style" in extra
+    assert counts[0.0] == n  # only the commanded style's own future
+    assert counts[1.0] == int(data.style_avail.sum())
+    assert counts[0.0] < counts[0.5] < counts[1.0]
+    with pytest.raises(ValueError, match="style_other_share"):
+        load_compact_config(None, [f"export_dir={compact_export}", "style_other_share=1.5"])

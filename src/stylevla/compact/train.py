@@ -109,6 +109,9 @@ class CompactConfig:
     #: its state, ``own`` only the commanded one (style heads only)
     style_targets: Literal["all", "own"] = "all"
     style_weight: float = 1.0  #: weight of the command classifier's cross-entropy
+    #: share of the other styles' (sample, style) pairs a step trains (``style_targets: all``):
+    #: below 1 the commanded style's own future weighs more than the others' in each head
+    style_other_share: float = 1.0
     # ---- optimisation
     lr: float = 2e-3
     w_lr: float = 1e-2  #: learnable log-variance w_reg
@@ -146,6 +149,8 @@ class CompactConfig:
             raise ValueError("either epochs or max_steps must be > 0")
         if not 0.0 <= self.mirror_prob <= 1.0:
             raise ValueError(f"mirror_prob must be in [0, 1], got {self.mirror_prob}")
+        if not 0.0 <= self.style_other_share <= 1.0:
+            raise ValueError(f"style_other_share must be in [0, 1], got {self.style_other_share}")
         if self.style_targets not in ("all", "own"):
             raise ValueError(f"style_targets must be 'all' or 'own', got {self.style_targets!r}")
         if self.subset is not None and self.subset <= 0:
@@ -334,13 +339,19 @@ def _answer_states(model, norm, raw, gate, prior, states, speeds, yaw_rates) -> 
     return apply_cruise(_decoded(model, norm, raw, prior, states, speeds, yaw_rates), gate, speeds)
 
 
-def _style_head_batch(model: CompactVLA, batch: _Tensors, style_weight: float):
+def _style_head_batch(
+    model: CompactVLA, batch: _Tensors, style_weight: float, other_share: float = 1.0
+):
     """What one training step of a style-heads model fits: the residuals and gate logits of the
-    (sample, style) pairs the batch trains (``style_avail``), their targets, the rows of
-    ``batch`` they belong to (prior, state, speed, yaw rate, current state per pair), and the
-    command classifier's cross-entropy times ``style_weight``."""
+    (sample, style) pairs the batch trains (``style_avail``; of the pairs of another style than
+    the commanded one, a random ``other_share`` of them, drawn from the checkpointed torch RNG),
+    their targets, the rows of ``batch`` they belong to (prior, state, speed, yaw rate, current
+    state per pair), and the command classifier's cross-entropy times ``style_weight``."""
     out = model.style_outputs(batch.images, batch.text, batch.states)
     sel = batch.style_avail
+    if other_share < 1.0:
+        own = torch.nn.functional.one_hot(batch.style_idx, N_STYLES).bool()
+        sel = sel & (own | (torch.rand(sel.shape) < other_share))
     sample = torch.arange(len(sel))[:, None].expand_as(sel)[sel]
     rows = batch.take(sample)
     loss_style = torch.nn.functional.cross_entropy(out.style_logits, batch.style_idx)
@@ -593,7 +604,7 @@ def train_compact(
                 batch = _mirrored(batch, torch.rand(len(idx)) < cfg.mirror_prob, norm)
             if cfg.style_heads:
                 pred, gate, target_norm, cruise, rows, extra = _style_head_batch(
-                    model, batch, cfg.style_weight
+                    model, batch, cfg.style_weight, cfg.style_other_share
                 )
             else:
                 pred, gate = model.outputs(batch.images, batch.text, batch.states)
