@@ -12,6 +12,7 @@ cruise_gate: true         # exact velocity keeping where the gate says so (docs/
 mirror_prob: 0.0          # left-right mirror augmentation (measured: no gain on Score)
 style_heads: false        # one decoder head per style, the command picks the head (docs/compact.md)
 style_targets: all        # style heads: each state trains every style's head (all) or its own (own)
+style_other_share: 1.0    # style heads: share of the other styles' futures per step (0.1-0.25: more accurate)
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4
