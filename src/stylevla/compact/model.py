@@ -355,8 +355,13 @@ class CompactVLA(nn.Module):
                 -1, N_STYLES, cfg.horizon_steps, self.outputs_per_step
             ),
             gate=None if self.gate is None else self.gate(z.detach()),
-            style_logits=self.text(text.float()),
+            style_logits=self.command_logits(text),
         )
+
+    def command_logits(self, text: Tensor) -> Tensor:
+        """(B, N_STYLES) the command classifier's logits for command embeddings ``text``
+        (``style_heads`` models only)."""
+        return self.text(text.float())
 
     def _fused(self, image: Tensor, state: Tensor, text_features: Tensor | None = None) -> Tensor:
         """Vision, (text) and state features side by side; the frame goes to the convolutions

@@ -41,7 +41,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import torch
@@ -240,13 +240,11 @@ def _style_tensors(data: _Tensors, split: CompactSplit, steps: int, which: str) 
         raise ValueError("style heads need every style's future (re-export, or clear the cache)")
     idx = _style_index(split.styles)
     target = torch.from_numpy(split.style_targets[:, :, :steps]).float()
-    avail = ~torch.isnan(target).flatten(2).any(dim=-1)
-    rows = torch.arange(len(idx))
-    target = torch.where(torch.isnan(target), data.prior[:, None], target)
-    target[rows, idx] = data.target
-    avail[rows, idx] = True
-    if which == "own":
-        avail = torch.nn.functional.one_hot(idx, N_STYLES).bool()
+    missing = torch.isnan(target)
+    own = torch.nn.functional.one_hot(idx, N_STYLES).bool()
+    avail = own if which == "own" else own | ~missing.flatten(2).any(dim=-1)
+    target = torch.where(missing, data.prior[:, None], target)
+    target[own] = data.target
     return dataclasses.replace(
         data,
         style_idx=idx,
@@ -339,21 +337,31 @@ def _answer_states(model, norm, raw, gate, prior, states, speeds, yaw_rates) -> 
     return apply_cruise(_decoded(model, norm, raw, prior, states, speeds, yaw_rates), gate, speeds)
 
 
+class _PairRows(NamedTuple):
+    """Per (sample, style) pair, what decoding and the loss read of its sample."""
+
+    prior: torch.Tensor
+    states: torch.Tensor
+    speeds: torch.Tensor
+    yaw_rates: torch.Tensor
+    current: torch.Tensor
+
+
 def _style_head_batch(
     model: CompactVLA, batch: _Tensors, style_weight: float, other_share: float = 1.0
 ):
     """What one training step of a style-heads model fits: the residuals and gate logits of the
     (sample, style) pairs the batch trains (``style_avail``; of the pairs of another style than
     the commanded one, a random ``other_share`` of them, drawn from the checkpointed torch RNG),
-    their targets, the rows of ``batch`` they belong to (prior, state, speed, yaw rate, current
-    state per pair), and the command classifier's cross-entropy times ``style_weight``."""
+    their targets, their samples' rows (``_PairRows``), and the command classifier's
+    cross-entropy times ``style_weight``."""
     out = model.style_outputs(batch.images, batch.text, batch.states)
     sel = batch.style_avail
     if other_share < 1.0:
         own = torch.nn.functional.one_hot(batch.style_idx, N_STYLES).bool()
         sel = sel & (own | (torch.rand(sel.shape) < other_share))
     sample = torch.arange(len(sel))[:, None].expand_as(sel)[sel]
-    rows = batch.take(sample)
+    rows = _PairRows(*(getattr(batch, f)[sample] for f in _PairRows._fields))
     loss_style = torch.nn.functional.cross_entropy(out.style_logits, batch.style_idx)
     return (
         out.residual[sel],
@@ -451,7 +459,7 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
         pred = _answer_states(
             model, norm, raw, gate, val.prior, val.states, val.speeds, val.yaw_rates
         )
-        logits = model.text(val.text.float()) if model.config.style_heads else None
+        logits = model.command_logits(val.text) if model.config.style_heads else None
     model.train()
     m = per_sample_metrics(
         pred.numpy().astype(np.float64),
