@@ -428,7 +428,13 @@ def filter_cmd(data_dir: Path, threshold, refit, seed) -> None:
 )
 @click.option("--carla-host", default="127.0.0.1", show_default=True)
 @click.option("--carla-port", type=int, default=2000, show_default=True)
-def render(data_dir: Path, views, backend, workers, carla_host, carla_port) -> None:
+@click.option(
+    "--kept-only",
+    is_flag=True,
+    help="Draw only the conformance-kept instances (what the default export uses); "
+    "a later run without it draws the rest.",
+)
+def render(data_dir: Path, views, backend, workers, carla_host, carla_port, kept_only) -> None:
     """Render every planning instance of DATA_DIR (BEV and/or first-person view)."""
     from stylevla.render.run import RenderConfig, parse_views, render_dataset
 
@@ -437,7 +443,11 @@ def render(data_dir: Path, views, backend, workers, carla_host, carla_port) -> N
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--views") from exc
     config = RenderConfig(
-        views=view_tuple, backend=backend, carla_host=carla_host, carla_port=carla_port
+        views=view_tuple,
+        backend=backend,
+        carla_host=carla_host,
+        carla_port=carla_port,
+        kept_only=kept_only,
     )
     workers = (os.cpu_count() or 1) if workers is None else workers
     with _progress("render", "scenarios") as progress:
@@ -474,6 +484,7 @@ def render(data_dir: Path, views, backend, workers, carla_host, carla_port) -> N
                 if rejected
                 else ""
             )
+            + (f", {summary.not_kept[view]} not kept (left undrawn)" if kept_only else "")
         )
     for key, error in summary.errors:
         console.print(f"  [yellow]failed[/] {key}: {error}")

@@ -104,3 +104,33 @@ def test_carla_backend_without_a_server_fails_fast(rendered):
     )
     assert res.returncode == 2
     assert "CARLA" in res.stderr or "carla" in res.stderr.lower()
+
+
+def test_kept_only_draws_the_kept_instances_and_a_rerun_the_rest(rendered, tmp_path):
+    """``--kept-only`` draws exactly the conformance-kept instances, leaves the others' paths
+    empty and counts them; a run without it then draws only those others."""
+    import shutil
+
+    src, _ = rendered
+    out = tmp_path / "data"
+    shutil.copytree(src, out, ignore=shutil.ignore_patterns("renders"))
+    rows = DatasetStore(out).read_instances().to_pylist()
+    kept = {r["instance_id"] for r in rows if r["kept"]}
+    assert 0 < len(kept) < len(rows)  # the fixture has both, or this test says nothing
+
+    summary = render_dataset(out, RenderConfig(views=("bev",), kept_only=True), workers=0)
+    assert summary.rendered["bev"] + sum(summary.rejected.values()) == len(kept)
+    assert summary.not_kept["bev"] == len(rows) - len(kept)
+    after = DatasetStore(out).read_instances().to_pylist()
+    for r in after:
+        drawn = (out / "renders" / "bev" / f"{r['instance_id']}.png").exists()
+        assert drawn == bool(r["bev_path"])
+        if r["instance_id"] not in kept:
+            assert not drawn and r["bev_path"] == ""
+    quality = json.loads((out / "renders" / "quality.json").read_text())
+    assert quality["counts"]["not_kept"] == {"bev": len(rows) - len(kept)}
+
+    rest = render_dataset(out, RenderConfig(views=("bev",)), workers=0)
+    assert rest.existing["bev"] == summary.rendered["bev"]
+    assert rest.rendered["bev"] + sum(rest.rejected.values()) == len(rows) - summary.rendered["bev"]
+    assert not rest.not_kept

@@ -5,7 +5,10 @@ renderer per view for its map (the renderers cache the map's geometry), draws ev
 checks each frame (black, blank, nearly uniform, ego off the road) and writes the PNGs it keeps
 atomically to ``renders/{view}/<instance_id>.png``; then it rewrites the shard with the relative
 paths filled in. Encoding happens in the worker, so PNG compression runs in parallel. A rerun skips
-frames whose PNG already exists, so a killed run continues where it stopped. Backends: the native
+frames whose PNG already exists, so a killed run continues where it stopped. ``kept_only``
+(``--kept-only``) draws only the conformance-kept instances — the ones the default export uses,
+about a fifth of a build — and leaves the others' paths empty; a later run without it draws the
+rest (``export --all`` and ``--recovery-filter all`` need them). Backends: the native
 rasterizer or commonroad-io's MPRenderer for BEV; the native moderngl renderer or a CARLA server
 for FPV.
 """
@@ -34,6 +37,9 @@ class RenderConfig:
     backend: str = "native"
     carla_host: str = "127.0.0.1"
     carla_port: int = 2000
+    #: draw only the conformance-kept instances (what the default export uses); a later run
+    #: without it draws the rest and keeps these (frames that exist are skipped)
+    kept_only: bool = False
 
     def backend_for(self, view: str) -> str:
         allowed = BEV_BACKENDS if view == "bev" else FPV_BACKENDS
@@ -45,6 +51,7 @@ class ShardOutcome:
     key: str
     rendered: Counter = field(default_factory=Counter)
     existing: Counter = field(default_factory=Counter)
+    not_kept: Counter = field(default_factory=Counter)  # left undrawn by ``kept_only``
     rejected: dict[str, dict[str, str]] = field(default_factory=dict)  # view -> id -> reason
     error: str = ""
     seconds: float = 0.0
@@ -116,6 +123,10 @@ def render_shard(key: str, file: str, data_dir: str, config: RenderConfig) -> Sh
                     paths[view][i] = rel
                     outcome.existing[view] += 1
                     continue
+                if config.kept_only and not row["kept"]:
+                    paths[view][i] = ""
+                    outcome.not_kept[view] += 1
+                    continue
                 if scene is None:
                     scene = scene_for_instance(episode, row)
                 pp_id = row["planning_problem_id"]
@@ -163,6 +174,7 @@ def _run_local(tasks, data_dir: str, config: RenderConfig, workers: int) -> Iter
 class RenderSummary:
     rendered: Counter = field(default_factory=Counter)
     existing: Counter = field(default_factory=Counter)
+    not_kept: Counter = field(default_factory=Counter)  # left undrawn by ``kept_only``
     rejected: Counter = field(default_factory=Counter)  # (view, reason) -> n
     errors: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
@@ -216,6 +228,7 @@ def _render_dataset(
     for i, outcome in enumerate(_run_local(tasks, str(data_dir), config, workers), 1):
         summary.rendered.update(outcome.rendered)
         summary.existing.update(outcome.existing)
+        summary.not_kept.update(outcome.not_kept)
         for view, ids in outcome.rejected.items():
             for iid, reason in ids.items():
                 summary.rejected[(view, reason)] += 1
@@ -227,9 +240,12 @@ def _render_dataset(
     if replayer is not None:
         with replayer:
             for key, file in tasks:
-                outcome = render_fpv_with_carla(replayer, key, file, data_dir)
+                outcome = render_fpv_with_carla(
+                    replayer, key, file, data_dir, kept_only=config.kept_only
+                )
                 summary.rendered.update(outcome.rendered)
                 summary.existing.update(outcome.existing)
+                summary.not_kept.update(outcome.not_kept)
                 for iid, reason in outcome.rejected.get("fpv", {}).items():
                     summary.rejected[("fpv", reason)] += 1
                     quality["rejected"][f"fpv/{iid}"] = reason
@@ -239,6 +255,7 @@ def _render_dataset(
     quality["counts"] = {
         "rendered": dict(summary.rendered),
         "already_rendered": dict(summary.existing),
+        "not_kept": dict(summary.not_kept),
         "rejected": {f"{v}/{r}": n for (v, r), n in sorted(summary.rejected.items())},
     }
     quality["rejected"] = dict(sorted(quality["rejected"].items()))
@@ -246,11 +263,14 @@ def _render_dataset(
     return summary
 
 
-def render_fpv_with_carla(replayer, key: str, file: str, data_dir: Path) -> ShardOutcome:
+def render_fpv_with_carla(
+    replayer, key: str, file: str, data_dir: Path, kept_only: bool = False
+) -> ShardOutcome:
     """FPV frames of one shard replayed in a running CARLA server (the paper's path).
 
     The lanelet network is converted to OpenDRIVE with commonroad-scenario-designer, loaded into
     the server, and every episode is replayed step by step; frames pass the same quality checks.
+    ``kept_only`` replays only the conformance-kept instances.
     """
     from stylevla.dataset.store import DatasetStore
     from stylevla.render.carla import convert_to_opendrive, group_by_time
@@ -275,6 +295,9 @@ def render_fpv_with_carla(replayer, key: str, file: str, data_dir: Path) -> Shar
         done: dict[str, str] = {}
         for episode in episodes:
             ep_rows = [r for r in rows if r["planning_problem_id"] == episode.planning_problem_id]
+            if kept_only:
+                outcome.not_kept["fpv"] += sum(not r["kept"] for r in ep_rows)
+                ep_rows = [r for r in ep_rows if r["kept"]]
             result = replayer.replay(episode, group_by_time(ep_rows), out_dir=out_dir)
             for iid in result.written:
                 done[iid] = f"renders/fpv/{iid}.png"
