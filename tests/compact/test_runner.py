@@ -1,4 +1,5 @@
-"""The runner's traced answer path: it must answer exactly what the eager model answers."""
+"""The runner's traced answer path: it must answer exactly what the eager model answers; and it
+refuses frames of a view it was not trained on."""
 
 from __future__ import annotations
 
@@ -40,3 +41,16 @@ def test_the_frozen_policy_answers_as_the_eager_model_at_any_batch_size(image_si
         if batch == 64:  # the cruise profile is taken where the gate fires, in both
             assert torch.equal(traced[..., 3] == 0, eager[..., 3] == 0)
             assert 0 < int((eager[..., 3] == 0).all(-1).sum()) < batch
+
+
+def test_a_model_is_refused_an_export_of_the_other_view(
+    compact_run, compact_export, compact_fpv_export
+):
+    """A BEV model shown FPV frames would answer without error and wrongly: the runner knows its
+    view (saved with the model) and refuses an export of the other one, by name."""
+    from stylevla.eval.runners import make_runner
+
+    runner = make_runner(f"compact:{compact_run}", export_dir=compact_export)
+    assert runner.view == "bev" and runner.settings["view"] == "bev"
+    with pytest.raises(ValueError, match=r"trained on BEV frames but the export .* FPV frames"):
+        make_runner(f"compact:{compact_run}", export_dir=compact_fpv_export)

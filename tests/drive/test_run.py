@@ -128,3 +128,19 @@ def test_a_planner_run_is_the_reference_of_other_runs(straight_road, tmp_path):
             DriveConfig(max_seconds=5.0),
             reference_dir=tmp_path / "planner",
         )
+
+
+def test_a_compact_model_drives_only_in_the_view_it_was_trained_on(straight_road, tmp_path):
+    """The shipped model asked to drive in the other view stops before any episode, by name."""
+    from stylevla.compact.pretrained import pretrained_dir
+    from stylevla.compact.train import load_model_view
+
+    road = straight_road("road.xml", with_obstacle=False)
+    trained = load_model_view(pretrained_dir())
+    assert trained in ("bev", "fpv")
+    other = "fpv" if trained == "bev" else "bev"
+    out = tmp_path / "drive"
+    config = DriveConfig(animate=False, max_seconds=4.0, view=other)
+    with pytest.raises(DriveError, match=f"trained on {trained.upper()} frames but --view"):
+        drive([str(road)], "compact:pretrained", out, config, styles=("comfort",), workers=0)
+    assert not (out / EPISODES_NAME).exists()

@@ -28,7 +28,12 @@ from stylevla.compact.data import encode_inputs, image_array, load_image
 from stylevla.compact.model import CompactVLA
 from stylevla.compact.pretrained import resolve_model_path
 from stylevla.compact.text import TEXT_DIM
-from stylevla.compact.train import load_model, load_model_template, predict_physical
+from stylevla.compact.train import (
+    load_model,
+    load_model_template,
+    load_model_view,
+    predict_physical,
+)
 from stylevla.eval.runners.base import Runner, RunnerContext, decode_data_url, last_user_turn
 from stylevla.eval.samples import EvalSample
 from stylevla.export.answer import format_states
@@ -46,6 +51,8 @@ class CompactRunner(Runner):
         path = Path(path)
         model, self.normalizer, self.encoder = load_model(path)
         self.template = load_model_template(path)
+        #: the view it was trained on (None: saved without its config); eval and drive check it
+        self.view = load_model_view(path)
         self.model = model.fused_for_inference()
         if threads:
             torch.set_num_threads(int(threads))
@@ -55,6 +62,7 @@ class CompactRunner(Runner):
             name or f"compact:{path}",
             {
                 "checkpoint": str(path),
+                "view": self.view,
                 "image_size": cfg.image_size,
                 "horizon_steps": cfg.horizon_steps,
                 "parameters": sum(p.numel() for p in self.model.parameters()),
@@ -154,4 +162,20 @@ def from_spec(name: str, context: RunnerContext, **settings: Any) -> CompactRunn
     """``compact:RUN_DIR`` or ``compact:pretrained`` (the shipped model) for the runner
     registry (``eval.runners``)."""
     # the spec as asked is the run's name (reports say compact:pretrained, not the folder)
-    return CompactRunner(resolve_model_path(name), name=f"compact:{name}", **settings)
+    runner = CompactRunner(resolve_model_path(name), name=f"compact:{name}", **settings)
+    if context.export_dir is not None:
+        from stylevla.export.llava import read_export_meta
+
+        export_view = read_export_meta(context.export_dir).get("settings", {}).get("view")
+        check_view(runner, export_view, f"the export {context.export_dir}")
+    return runner
+
+
+def check_view(runner: CompactRunner, view: str | None, what: str) -> None:
+    """``ValueError`` when ``runner`` was trained on another view than ``what`` shows (``view``);
+    silent when either is unknown."""
+    if runner.view and view and runner.view != view:
+        raise ValueError(
+            f"{runner.name} was trained on {runner.view.upper()} frames but {what} gives "
+            f"{view.upper()} frames; use a {view.upper()} model or the {runner.view} view"
+        )

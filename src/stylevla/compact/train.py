@@ -422,6 +422,20 @@ def load_model_template(path: str | os.PathLike[str]) -> PromptTemplate:
     return load_template(file) if file.is_file() else DEFAULT_TEMPLATE
 
 
+def load_model_view(path: str | os.PathLike[str]) -> str | None:
+    """The view (``bev`` / ``fpv``) a model saved by ``save_model`` was trained on, from its
+    ``compact_config.json``; None for a model saved without one. A BEV model shown FPV frames (or
+    the other way) answers without error and wrongly, so evaluation and driving check this."""
+    path = Path(path)
+    if (path / FINAL_DIR / MODEL_FILE).is_file():
+        path = path / FINAL_DIR
+    file = path / CONFIG_NAME
+    if not file.is_file():
+        return None
+    view = json.loads(file.read_text()).get("view")
+    return str(view) if view else None
+
+
 def _checkpoints(run_dir: Path) -> list[Path]:
     root = run_dir / CHECKPOINTS_DIR
     if not root.is_dir():

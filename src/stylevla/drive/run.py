@@ -497,7 +497,12 @@ def drive(
         )
     spec = DriveSpec(model, config, str(drive_dir), runner_options)
     try:  # the model is built here once, so a bad spec or path stops the run before it starts
-        _worker_policy(spec)
+        policy, _ = _worker_policy(spec)
+        runner = getattr(policy, "runner", None)
+        if getattr(runner, "view", None):  # a compact model knows the view it was trained on
+            from stylevla.compact.runner import check_view
+
+            check_view(runner, config.view, "--view")
     except (ValueError, TypeError, OSError) as exc:
         _release_worker()
         raise DriveError(str(exc)) from None
