@@ -50,7 +50,7 @@ demo: $(STAMP)
 	  --out $(DEMO_DIR)/runs/compact
 	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev_heldout --split test --model compact:$(DEMO_DIR)/train_compact \
 	  --out $(DEMO_DIR)/runs/compact-heldout-commands
-	$(BIN)/stylevla eval $(DEMO_DIR)/export_bev --split test --model compact:pretrained \
+	$(BIN)/stylevla eval $(DEMO_DIR)/export_fpv --split test --model compact:pretrained \
 	  --out $(DEMO_DIR)/runs/compact-pretrained
 	$(BIN)/stylevla report $(DEMO_DIR)/runs/ground-truth $(DEMO_DIR)/runs/constant-velocity \
 	  $(DEMO_DIR)/runs/constant-acceleration $(DEMO_DIR)/runs/ctra $(DEMO_DIR)/runs/oracle \

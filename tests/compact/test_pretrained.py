@@ -9,6 +9,7 @@ import pytest
 
 from stylevla.compact.pretrained import (
     MODEL_CARD_NAME,
+    PRETRAINED_BEV_SPEC,
     PRETRAINED_SPEC,
     pretrained_dir,
     resolve_model_path,
@@ -22,21 +23,31 @@ def test_the_shipped_model_is_in_the_package_with_its_card():
     folder = pretrained_dir()
     assert resolve_model_path(PRETRAINED_SPEC) == folder
     card = (folder / MODEL_CARD_NAME).read_text()
-    for must in ("held-out maps", "Score", "CTRA", "split", "compact_bev.yaml"):
+    for must in ("held-out maps", "Score", "CTRA", "split", "compact_fpv.yaml"):
         assert must in card, must
     assert sum(p.stat().st_size for p in folder.iterdir()) < 20 * 2**20  # "a few MB"
     config = json.loads((folder / "model_config.json").read_text())
     assert config["image_size"] > 0
 
 
+def test_the_bev_model_ships_beside_it_and_each_knows_its_view():
+    from stylevla.compact.train import load_model_view
+
+    bev = resolve_model_path(PRETRAINED_BEV_SPEC)
+    assert bev == pretrained_dir(PRETRAINED_BEV_SPEC) != pretrained_dir()
+    assert load_model_view(bev) == "bev" and load_model_view(pretrained_dir()) == "fpv"
+    assert "compact_bev.yaml" in (bev / MODEL_CARD_NAME).read_text()
+    assert sum(p.stat().st_size for p in bev.iterdir()) < 20 * 2**20
+
+
 def test_other_compact_names_stay_paths(tmp_path):
     assert resolve_model_path(str(tmp_path)) == tmp_path
 
 
-def test_compact_pretrained_answers_a_real_export(compact_export):
-    runner = make_runner(f"compact:{PRETRAINED_SPEC}", threads=1)
-    assert runner.name == "compact:pretrained"
-    samples = load_samples(compact_export, "test")[:8]
+def test_compact_pretrained_answers_a_real_export(compact_fpv_export):
+    runner = make_runner(f"compact:{PRETRAINED_SPEC}", threads=1, export_dir=compact_fpv_export)
+    assert runner.name == "compact:pretrained" and runner.view == "fpv"
+    samples = load_samples(compact_fpv_export, "test")[:8]
     assert samples
     for sample in samples:
         states = parse_answer_strict(runner.predict(sample))
@@ -46,6 +57,6 @@ def test_compact_pretrained_answers_a_real_export(compact_export):
 def test_a_missing_model_folder_is_a_clear_error(monkeypatch, tmp_path):
     import stylevla.compact.pretrained as pretrained
 
-    monkeypatch.setattr(pretrained, "PRETRAINED_NAME", "no_such_model")
-    with pytest.raises(FileNotFoundError, match="missing from this installation"):
+    monkeypatch.setitem(pretrained.PRETRAINED_FOLDERS, PRETRAINED_SPEC, "no_such_model")
+    with pytest.raises(FileNotFoundError, match="compact:pretrained: the shipped model is missing"):
         pretrained.pretrained_dir()

@@ -2,10 +2,12 @@
 
 Design (issue: the real corpus, item 5): the best compact model trained on the real corpus'
 training maps is saved with ``save_model`` (the same files as any RUN_DIR's ``final/``) into
-``stylevla/data/pretrained/PRETRAINED_NAME/`` beside its model card (``MODEL_CARD.md``: data,
-split, config, the measured results on held-out maps, what it is not good for). The spec
-``compact:pretrained`` resolves to that folder; every other ``compact:`` spec is a path. A
-package installed without the folder (a stripped wheel) gets one clear error naming it.
+``stylevla/data/pretrained/FOLDER/`` beside its model card (``MODEL_CARD.md``: data, split,
+config, the measured results on held-out maps, what it is not good for). ``compact:pretrained``
+is the best by the issue's open-loop Score (the FPV model since 2026-12-24);
+``compact:pretrained-bev`` the BEV model shipped before it, which drives better in closed loop
+(``docs/closed_loop.md``). Every other ``compact:`` spec is a path. A package installed without
+the folder (a stripped wheel) gets one clear error naming it.
 """
 
 from __future__ import annotations
@@ -13,26 +15,33 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-#: The name after ``compact:`` that means the shipped model.
+#: The name after ``compact:`` that means the shipped model (the best open-loop one).
 PRETRAINED_SPEC = "pretrained"
-#: The shipped model's folder under ``stylevla/data/pretrained/``.
-PRETRAINED_NAME = "compact_bev_corpus"
+#: The shipped BEV model: the better driver in closed loop (docs/closed_loop.md).
+PRETRAINED_BEV_SPEC = "pretrained-bev"
+#: Folder under ``stylevla/data/pretrained/`` of each shipped model's spec.
+PRETRAINED_FOLDERS = {
+    PRETRAINED_SPEC: "compact_fpv_corpus",
+    PRETRAINED_BEV_SPEC: "compact_bev_corpus",
+}
 #: Its model card, beside the weights.
 MODEL_CARD_NAME = "MODEL_CARD.md"
 
 
-def pretrained_dir() -> Path:
-    """The folder of the shipped compact model (``save_model``'s files and the model card)."""
-    folder = Path(str(resources.files("stylevla") / "data" / "pretrained" / PRETRAINED_NAME))
+def pretrained_dir(spec: str = PRETRAINED_SPEC) -> Path:
+    """The folder of a shipped compact model (``save_model``'s files and the model card)."""
+    folder = Path(
+        str(resources.files("stylevla") / "data" / "pretrained" / PRETRAINED_FOLDERS[spec])
+    )
     if not (folder / "model.pt").is_file():
         raise FileNotFoundError(
-            f"compact:{PRETRAINED_SPEC}: the shipped model is missing from this installation "
+            f"compact:{spec}: the shipped model is missing from this installation "
             f"({folder}); reinstall stylevla with its package data"
         )
     return folder
 
 
 def resolve_model_path(name: str) -> Path:
-    """The model folder a ``compact:NAME`` spec means: the shipped model for ``pretrained``,
-    else the path as given."""
-    return pretrained_dir() if name == PRETRAINED_SPEC else Path(name)
+    """The model folder a ``compact:NAME`` spec means: a shipped model for ``pretrained`` and
+    ``pretrained-bev``, else the path as given."""
+    return pretrained_dir(name) if name in PRETRAINED_FOLDERS else Path(name)

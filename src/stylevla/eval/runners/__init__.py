@@ -32,7 +32,8 @@ RUNNER_USAGE: dict[str, str] = {
     "oracle, rollout-style)",
     "openai": "openai:NAME --base-url URL (any OpenAI-compatible server)",
     "hf": "hf:PATH[:ADAPTER] (a local transformers VLM, optionally with a LoRA adapter)",
-    "compact": "compact:RUN_DIR (a trained compact VLA) or compact:pretrained (the shipped one)",
+    "compact": "compact:RUN_DIR (a trained compact VLA), compact:pretrained (the shipped FPV one) "
+    "or compact:pretrained-bev (the shipped BEV one)",
 }
 
 
