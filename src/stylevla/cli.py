@@ -491,6 +491,9 @@ def render(data_dir: Path, views, backend, workers, carla_host, carla_port, kept
     console.print(
         f"{summary.seconds:.1f} s · quality summary: {data_dir / 'renders' / 'quality.json'}"
     )
+    frames = sum(summary.rendered.values()) + sum(summary.existing.values())
+    if summary.errors and not frames:  # every shard failed: nothing was drawn
+        _fail(f"no frame drawn: all {len(summary.errors)} shards failed (reasons above)")
 
 
 @main.command()

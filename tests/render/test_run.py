@@ -134,3 +134,27 @@ def test_kept_only_draws_the_kept_instances_and_a_rerun_the_rest(rendered, tmp_p
     assert rest.existing["bev"] == summary.rendered["bev"]
     assert rest.rendered["bev"] + sum(rest.rejected.values()) == len(rows) - summary.rendered["bev"]
     assert not rest.not_kept
+
+
+def test_a_render_in_which_every_shard_fails_says_so_and_exits_non_zero(rendered, tmp_path):
+    """Scenario files gone after the build: each shard records why, and the command does not
+    exit 0 having drawn nothing."""
+    import shutil
+
+    src, _ = rendered
+    out = tmp_path / "data"
+    shutil.copytree(src, out, ignore=shutil.ignore_patterns("renders"))
+    manifest_path = out / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    for entry in manifest["scenarios"].values():
+        entry["file"] = str(tmp_path / "gone.xml")
+    manifest_path.write_text(json.dumps(manifest))
+    res = subprocess.run(
+        [sys.executable, "-m", "stylevla", "render", str(out), "--views", "bev", "--workers", "0"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode != 0, res.stdout
+    assert "no frame drawn" in res.stderr and "failed" in res.stdout
+    assert not list(out.glob("renders/bev/*.png"))
