@@ -159,8 +159,9 @@ def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., t
 
 
 def from_spec(name: str, context: RunnerContext, **settings: Any) -> CompactRunner:
-    """``compact:RUN_DIR`` or ``compact:pretrained`` (the shipped model) for the runner
-    registry (``eval.runners``)."""
+    """``compact:RUN_DIR``, ``compact:pretrained`` or ``compact:pretrained-bev`` (the shipped
+    models) for the runner registry (``eval.runners``); with an export in ``context``, one of
+    the other view is refused (``check_view``)."""
     # the spec as asked is the run's name (reports say compact:pretrained, not the folder)
     runner = CompactRunner(resolve_model_path(name), name=f"compact:{name}", **settings)
     if context.export_dir is not None:
