@@ -165,10 +165,9 @@ def from_spec(name: str, context: RunnerContext, **settings: Any) -> CompactRunn
     # the spec as asked is the run's name (reports say compact:pretrained, not the folder)
     runner = CompactRunner(resolve_model_path(name), name=f"compact:{name}", **settings)
     if context.export_dir is not None:
-        from stylevla.export.llava import read_export_meta
+        from stylevla.export.llava import export_view
 
-        export_view = read_export_meta(context.export_dir).get("settings", {}).get("view")
-        check_view(runner, export_view, f"the export {context.export_dir}")
+        check_view(runner, export_view(context.export_dir), f"the export {context.export_dir}")
     return runner
 
 

@@ -61,7 +61,7 @@ from stylevla.compact.prompt_inputs import MIRROR_SIGNS
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
-from stylevla.export.llava import export_template, read_export_meta
+from stylevla.export.llava import export_template, export_view
 from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate, load_template, save_template
 from stylevla.kinematics import FUTURE_DT
 from stylevla.styles import STYLES
@@ -393,12 +393,17 @@ def save_model(
     return out
 
 
+def _saved_model_dir(path: str | os.PathLike[str]) -> Path:
+    """The folder ``save_model`` wrote: a RUN_DIR means its ``final/``, anything else (``final/``
+    itself, a checkpoint, the shipped model's folder) is that folder."""
+    path = Path(path)
+    return path / FINAL_DIR if (path / FINAL_DIR / MODEL_FILE).is_file() else path
+
+
 def load_model(path: str | os.PathLike[str]) -> tuple[CompactVLA, Normalizer, CommandEncoder]:
     """The model, normaliser and embedding cache saved by ``save_model`` (``final/`` or a
     checkpoint); a RUN_DIR means its ``final/``."""
-    path = Path(path)
-    if (path / FINAL_DIR / MODEL_FILE).is_file():
-        path = path / FINAL_DIR
+    path = _saved_model_dir(path)
     if not (path / MODEL_FILE).is_file():
         raise FileNotFoundError(f"{path}: no compact model ({MODEL_FILE}) found")
     cfg = CompactModelConfig.from_dict(json.loads((path / MODEL_CONFIG_NAME).read_text()))
@@ -415,10 +420,7 @@ def load_model(path: str | os.PathLike[str]) -> tuple[CompactVLA, Normalizer, Co
 def load_model_template(path: str | os.PathLike[str]) -> PromptTemplate:
     """The prompt template a model saved by ``save_model`` was trained with (``final/`` of a
     RUN_DIR, or a checkpoint); the default wording for a model saved without one."""
-    path = Path(path)
-    if (path / FINAL_DIR / MODEL_FILE).is_file():
-        path = path / FINAL_DIR
-    file = path / TEMPLATE_NAME
+    file = _saved_model_dir(path) / TEMPLATE_NAME
     return load_template(file) if file.is_file() else DEFAULT_TEMPLATE
 
 
@@ -426,10 +428,7 @@ def load_model_view(path: str | os.PathLike[str]) -> str | None:
     """The view (``bev`` / ``fpv``) a model saved by ``save_model`` was trained on, from its
     ``compact_config.json``; None for a model saved without one. A BEV model shown FPV frames (or
     the other way) answers without error and wrongly, so evaluation and driving check this."""
-    path = Path(path)
-    if (path / FINAL_DIR / MODEL_FILE).is_file():
-        path = path / FINAL_DIR
-    file = path / CONFIG_NAME
+    file = _saved_model_dir(path) / CONFIG_NAME
     if not file.is_file():
         return None
     view = json.loads(file.read_text()).get("view")
@@ -519,7 +518,7 @@ def _resume_path(cfg: CompactConfig, run_dir: Path) -> Path | None:
 def check_export_view(cfg: CompactConfig) -> None:
     """Refuse an export of the other view: a BEV config on FPV frames (or the reverse) would train
     without error on inputs it was not set up for."""
-    view = read_export_meta(cfg.export_dir).get("settings", {}).get("view")
+    view = export_view(cfg.export_dir)
     if view is not None and view != cfg.view:
         raise ValueError(
             f"{cfg.export_dir} is a {view.upper()} export but the config says view: {cfg.view} "

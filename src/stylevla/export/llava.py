@@ -127,6 +127,12 @@ def read_export_meta(export_dir: str | os.PathLike[str]) -> dict[str, Any]:
     return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
 
 
+def export_view(export_dir: str | os.PathLike[str]) -> str | None:
+    """The view (``bev`` / ``fpv``) ``export_meta.json`` says the export was written for; None
+    for a directory written without one."""
+    return read_export_meta(export_dir).get("settings", {}).get("view")
+
+
 def export_template(export_dir: str | os.PathLike[str]) -> PromptTemplate:
     """The prompt template ``export_meta.json`` says the export was written with (the default
     for an export written without one); unknown fields of a newer writer are ignored."""
