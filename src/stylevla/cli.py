@@ -201,6 +201,23 @@ def _build_limits() -> tuple[float, float]:
     "labels the way back; their instances are flagged recovery (docs/dataset.md).",
 )
 @click.option(
+    "--recovery-driver",
+    "recovery_drivers",
+    multiple=True,
+    metavar="MODEL",
+    help="Let MODEL (compact:RUN_DIR, hf:, openai:, baseline:...) drive the recovery rollouts "
+    "instead of the noise, the planner labelling every state it reaches and taking over a tick "
+    "the model would crash or leave the road in (DAgger; docs/dataset.md). Repeatable: "
+    "rollout k is driven by the k-th (cycling), e.g. every DAgger iteration's model so far.",
+)
+@click.option(
+    "--recovery-view",
+    type=click.Choice(["bev", "fpv"]),
+    default="bev",
+    show_default=True,
+    help="The view the recovery driver is shown.",
+)
+@click.option(
     "--time-limit",
     type=click.FloatRange(0, min_open=True),
     default=_build_limits()[0],
@@ -229,6 +246,8 @@ def build(
     limit,
     no_occlusion,
     recovery,
+    recovery_drivers,
+    recovery_view,
     time_limit,
     memory_cap,
 ) -> None:
@@ -253,14 +272,22 @@ def build(
         style_tuple = parse_styles(styles)
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--styles") from exc
-    config = BuildConfig(
-        styles=style_tuple,
-        horizon_s=float(horizon),
-        samples=samples,
-        seed=seed,
-        occlusion=not no_occlusion,
-        recovery=recovery,
-    )
+    try:
+        config = BuildConfig(
+            styles=style_tuple,
+            horizon_s=float(horizon),
+            samples=samples,
+            seed=seed,
+            occlusion=not no_occlusion,
+            recovery=recovery,
+            recovery_drivers=tuple(recovery_drivers),
+            recovery_view=recovery_view,
+        )
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from exc
+    drivers = None
+    if recovery_drivers:  # the model-driven rollouts (DAgger) of the drive layer
+        from stylevla.drive.dagger import MODEL_DRIVERS as drivers
     workers = (os.cpu_count() or 1) if workers is None else workers
     counts = {"instances": 0}
     bars: dict = {}
@@ -321,6 +348,7 @@ def build(
             time_limit_s=time_limit,
             memory_cap_gib=memory_cap,
             on_generated=on_generated,
+            drivers=drivers,
         )
     except BuildError as exc:
         _fail(exc)

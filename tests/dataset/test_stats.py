@@ -183,3 +183,14 @@ def test_unambiguous_view_drops_states_where_every_style_chose_alike(tmp_path, r
     print_stats(tmp_path, console)
     out = console.file.getvalue()
     assert "unambiguous kept instances (3" in out and "1 of 5 instances" in out
+    # the fourth view, what export --all trains on: unambiguous of all instances, kept or not
+    assert st["n_unambiguous"] == 4
+    assert sum(r["samples"] for r in st["table"]["unambiguous_all"].values()) == 4
+    assert st["table"]["unambiguous_all"]["default"]["avg_velocity"] == pytest.approx(8.0)
+    assert "unambiguous instances (4; the training set of export --all" in out
+    # separability over the unambiguous states: the alike state is not among them
+    unamb_pairs = {tuple(p["styles"]): p for p in st["separability"]["unambiguous"]}
+    all_pairs = {tuple(p["styles"]): p for p in st["separability"]["all"]}
+    pair = ("default", "comfort")
+    assert unamb_pairs[pair]["n_states"] == all_pairs[pair]["n_states"] - 1
+    assert "Same choice %, unambiguous" in out

@@ -303,6 +303,20 @@ def test_meta_records_settings_counts_and_style_balance(bev_export):
         assert sum(v["count"] for v in report[split]["styles"].values()) == report[split]["samples"]
         assert report[split]["scenarios"] == len(meta["scenarios"][split])
     assert report["all"]["samples"] == summary["counts"]["exported"]
+    # Table II of the training split: its samples, and their stored futures' mean speed per
+    # style (the futures as `stats` reads them)
+    table = summary["counts"]["table_ii_train"]
+    train_ids = {r["id"] for r in _records(out)["train"]}
+    assert sum(r["samples"] for r in table.values()) == len(train_ids) == meta["counts"]["train"]
+    rows = DatasetStore(meta["settings"]["data_dir"]).read_instances().to_pylist()
+    for style, row in table.items():
+        speeds = [
+            np.mean(np.asarray(r["future"])[:, 3])
+            for r in rows
+            if r["instance_id"] in train_ids and r["style"] == style
+        ]
+        assert row["samples"] == len(speeds)
+        assert row["avg_velocity"] == pytest.approx(np.mean(speeds))
 
 
 def test_bad_options_and_empty_inputs_are_clear_errors(export_data, tmp_path):

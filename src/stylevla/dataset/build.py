@@ -32,7 +32,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from stylevla.dataset.pool import (
     NO_LIMITS,
@@ -88,6 +88,22 @@ class BuildStopped(Exception):
         )
 
 
+class RecoveryDrivers(Protocol):
+    """What drives recovery rollouts instead of the noise when ``BuildConfig.recovery_drivers``
+    names models: ``drive.dagger.MODEL_DRIVERS``, handed to ``build_dataset`` by its caller
+    (the CLI), so the build itself knows nothing of models, renderers or prompts."""
+
+    def check(self, spec: str, view: str) -> None:
+        """Raise ``ValueError`` with a one-line reason when ``spec`` cannot drive."""
+
+    def __call__(
+        self, episode, spec: str, view: str, styles: tuple[str, ...], planner_config, seed: int
+    ) -> tuple[dict[str, Any], Any, Any]:
+        """Per style the tick executor of one rollout (``planner.rollout.Perturbation``, with a
+        ``summary()`` for the manifest), the planner the rollout must use, and an object to
+        ``close()`` after it."""
+
+
 @dataclass(frozen=True)
 class BuildConfig:
     """Everything that determines the instances of a dataset (recorded in the manifest)."""
@@ -100,16 +116,34 @@ class BuildConfig:
     #: Recovery rollouts per planning problem (``planner.recovery``): K more rollouts of every
     #: style with noise in the executed motion, the planner labelling each state reached.
     recovery: int = 0
+    #: Models that drive the recovery rollouts instead of the noise (DAgger: the model drives,
+    #: the planner labels every state; ``RecoveryDrivers``), as evaluation model specs
+    #: (``compact:RUN_DIR``, ...): rollout k is driven by driver (k - 1) mod n, so the drivers of
+    #: successive DAgger iterations collect into one folder. Empty: DART noise.
+    recovery_drivers: tuple[str, ...] = ()
+    #: The view the recovery drivers are shown (bev or fpv).
+    recovery_view: str = "bev"
 
     def __post_init__(self) -> None:
         if self.recovery < 0:
             raise ValueError(f"recovery must be >= 0 rollouts, got {self.recovery}")
+        if isinstance(self.recovery_drivers, str):
+            raise TypeError("recovery_drivers is a tuple of model specs, not one string")
+        if self.recovery_drivers and self.recovery < len(self.recovery_drivers):
+            raise ValueError(
+                f"{len(self.recovery_drivers)} recovery drivers need at least as many recovery "
+                f"rollouts (--recovery K, K >= {len(self.recovery_drivers)}), got {self.recovery}"
+            )
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["styles"] = list(self.styles)
         if not self.recovery:  # the manifest of a build without them is the same as before
             del d["recovery"]
+        if self.recovery_drivers:
+            d["recovery_drivers"] = list(self.recovery_drivers)
+        else:  # nor that of a DART build
+            del d["recovery_drivers"], d["recovery_view"]
         return d
 
 
@@ -352,14 +386,21 @@ def resolve_scenarios(
     return tasks, problems
 
 
-def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> ScenarioOutcome:
+def run_scenario(
+    task: ScenarioTask,
+    config: BuildConfig,
+    data_dir: str,
+    drivers: RecoveryDrivers | None = None,
+) -> ScenarioOutcome:
     """Process one scenario file (runs in a worker) and write its pending shard; never raises
     an ``Exception`` (a signal's ``BaseException`` passes).
 
     Each planning problem is rolled out clean for every style, then ``config.recovery`` times
     with noise (``planner.recovery``; rollout k's seed is ``recovery_seed(config.seed, scenario
-    id, problem id, k)``), each with a fresh planner as the clean one. The recovery rollouts'
-    episode summaries carry ``recovery`` (k) and ``recovery_seed``."""
+    id, problem id, k)``) or, with ``config.recovery_drivers``, driven by driver (k - 1) mod n
+    through ``drivers`` (``RecoveryDrivers``; the rollout's seed picks its commands), each with a fresh planner as the clean one. The recovery rollouts'
+    episode summaries carry ``recovery`` (k) and ``recovery_seed``; a driven one also the
+    model's ticks and the interventions (``drive.dagger.ModelDriver.summary``)."""
     from stylevla.dataset.rows import rollout_rows
     from stylevla.dataset.store import DatasetStore
     from stylevla.planner.frenet import PlannerConfig
@@ -393,12 +434,29 @@ def run_scenario(task: ScenarioTask, config: BuildConfig, data_dir: str) -> Scen
                     if k
                     else None
                 )
-                ep_rows, summaries = rollout_rows(
-                    episode, planner_config, config.styles, recovery=(k, seed) if k else None
-                )
+                executors, planner, resources_ = None, None, None
+                if k and config.recovery_drivers:
+                    if drivers is None:
+                        raise ValueError("a recovery driver is named but no drivers were given")
+                    executors, planner, resources_ = drivers(
+                        episode,
+                        config.recovery_drivers[(k - 1) % len(config.recovery_drivers)],
+                        config.recovery_view, config.styles, planner_config, seed,
+                    )  # fmt: skip
+                try:
+                    ep_rows, summaries = rollout_rows(
+                        episode, planner_config, config.styles, planner,
+                        recovery=(k, seed) if k else None, drivers=executors,
+                    )  # fmt: skip
+                finally:
+                    if resources_ is not None:
+                        resources_.close()
                 rows.extend(ep_rows)
                 tag = {"recovery": k, "recovery_seed": seed} if k else {}
-                outcome.episodes.extend({**asdict(s), **tag} for s in summaries)
+                outcome.episodes.extend(
+                    {**asdict(s), **tag, **(executors[s.style].summary() if executors else {})}
+                    for s in summaries
+                )
                 if k:
                     outcome.n_recovery += len(ep_rows)
         DatasetStore(data_dir).write_pending_shard(task.key, rows)
@@ -444,13 +502,15 @@ def warm_up() -> None:
 _WARM = False
 
 
-def _run_scenario_ray(task: ScenarioTask, config: BuildConfig, data_dir: str) -> ScenarioOutcome:
+def _run_scenario_ray(
+    task: ScenarioTask, config: BuildConfig, data_dir: str, drivers: RecoveryDrivers | None
+) -> ScenarioOutcome:
     """``run_scenario`` in a Ray worker, which runs ``warm_up`` before its first task."""
     global _WARM
     if not _WARM:
         warm_up()
         _WARM = True
-    return run_scenario(task, config, data_dir)
+    return run_scenario(task, config, data_dir, drivers)
 
 
 # ------------------------------------------------------------------ stopping on signals
@@ -512,6 +572,7 @@ def _run_local(
     workers: int,
     limits: Limits,
     stop: _Stop,
+    drivers: RecoveryDrivers | None = None,
 ) -> Iterator[ScenarioOutcome]:
     from stylevla.dataset.store import DatasetStore
 
@@ -521,7 +582,7 @@ def _run_local(
                 return
             stop.interrupt_now = True
             try:
-                outcome = run_scenario(t, config, data_dir)
+                outcome = run_scenario(t, config, data_dir, drivers)
             except _Interrupt:
                 return
             finally:
@@ -529,7 +590,7 @@ def _run_local(
             yield outcome
         return
     store = DatasetStore(data_dir)
-    fn = functools.partial(run_scenario, config=config, data_dir=data_dir)
+    fn = functools.partial(run_scenario, config=config, data_dir=data_dir, drivers=drivers)
     for index, result in run_supervised(
         fn,
         tasks,
@@ -553,13 +614,14 @@ def _run_ray(
     address: str | None,
     limits: Limits,
     stop: _Stop,
+    drivers: RecoveryDrivers | None = None,
 ) -> Iterator[ScenarioOutcome]:
     """The scenarios as Ray tasks (``pool.run_on_ray``: the time limit counted from submission,
     memory left to Ray's own monitor)."""
     for task, outcome, reason in run_on_ray(
         _run_scenario_ray,
         tasks,
-        (config, data_dir),
+        (config, data_dir, drivers),
         workers=workers,
         address=address,
         time_s=limits.time_s,
@@ -598,6 +660,7 @@ def build_dataset(
     time_limit_s: float | None = DEFAULT_TIME_LIMIT_S,
     memory_cap_gib: float | None = DEFAULT_MEMORY_CAP_GIB,
     on_generated: Callable[[int, int], None] | None = None,
+    drivers: RecoveryDrivers | None = None,
 ) -> BuildSummary:
     """Build (or resume) a dataset in ``data_dir`` from ``specs``; see the module docstring.
 
@@ -606,7 +669,8 @@ def build_dataset(
     after SIGTERM / SIGINT (what was recorded is kept). ``on_progress(None, 0, n)`` announces the
     planning of ``n`` scenarios, then ``on_progress(outcome, i, n)`` follows each;
     ``on_generated(i, n)`` follows each synthetic file written. The limits apply to every task in
-    a worker process (``workers`` >= 1); None switches one off.
+    a worker process (``workers`` >= 1); None switches one off. ``drivers`` drive the recovery
+    rollouts when ``config.recovery_drivers`` names models (``RecoveryDrivers``; required then).
     """
     from stylevla.dataset.conformance import apply_filter
     from stylevla.dataset.store import DatasetStore, build_lock
@@ -618,6 +682,16 @@ def build_dataset(
     if not usable:
         reasons = "; ".join(f"{spec}: {reason}" for spec, reason in bad)
         raise BuildError(f"no usable scenarios ({reasons})")
+    for spec in config.recovery_drivers:  # a bad spec stops the build before anything is written
+        if drivers is None:
+            raise BuildError(
+                f"--recovery-driver {spec}: no drivers given to build_dataset "
+                "(pass drivers=stylevla.drive.dagger.MODEL_DRIVERS)"
+            )
+        try:
+            drivers.check(spec, config.recovery_view)
+        except (ValueError, TypeError, OSError) as exc:
+            raise BuildError(f"--recovery-driver {spec}: {exc}") from None
     store = DatasetStore(data_dir)
     manifest = store.load_manifest()
     previous = manifest.get("config") or {}
@@ -693,10 +767,12 @@ def build_dataset(
             to_plan = [t for t in this_round if isinstance(t, ScenarioTask)]
             if executor == "ray":
                 outcomes = _run_ray(
-                    to_plan, config, str(data_dir), workers, ray_address, limits, stop
+                    to_plan, config, str(data_dir), workers, ray_address, limits, stop, drivers
                 )
             else:
-                outcomes = _run_local(to_plan, config, str(data_dir), workers, limits, stop)
+                outcomes = _run_local(
+                    to_plan, config, str(data_dir), workers, limits, stop, drivers
+                )
             for outcome in itertools.chain(skipped, outcomes):
                 _record(store, outcome, summary, ids)
                 n_recorded += 1

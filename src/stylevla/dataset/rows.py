@@ -14,6 +14,7 @@ planner reference call it); with ``recovery=(k, seed)`` it runs recovery rollout
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any, Protocol
 
 import numpy as np
@@ -29,7 +30,7 @@ from stylevla.dataset.instance import (
 from stylevla.kinematics import constant_velocity_positions, wrap_angle
 from stylevla.planner.frenet import FrenetStylePlanner, PlannerConfig
 from stylevla.planner.recovery import RecoveryNoise, TickPerturbation
-from stylevla.planner.rollout import EpisodeSummary, PlanningStep, rollout_episode
+from stylevla.planner.rollout import EpisodeSummary, Perturbation, PlanningStep, rollout_episode
 from stylevla.scenarios.load import STEP_DT, EgoState, Episode
 from stylevla.styles import STYLES
 
@@ -239,16 +240,19 @@ def rollout_rows(
     planner: FrenetStylePlanner | None = None,
     recovery: tuple[int, int] | None = None,
     noise: RecoveryNoise | None = None,
+    drivers: Mapping[str, Perturbation] | None = None,
 ) -> tuple[list[dict], list[EpisodeSummary]]:
     """Roll ``episode`` out for ``styles`` (``planner.rollout.rollout_episode``) and return its
     planning instances, sorted by (style, step), and the per-style summaries. ``recovery`` =
     (k, seed) makes it recovery rollout k with ``noise`` (``planner.recovery``; default
-    ``RecoveryNoise()``), each style perturbed by its own stream of ``seed``."""
+    ``RecoveryNoise()``), each style perturbed by its own stream of ``seed``; or, with
+    ``drivers`` (style -> what executes each tick, e.g. ``drive.dagger.ModelDriver``), driven
+    by them instead of the noise."""
     config = config or PlannerConfig()
     rows: list[dict] = []
     perturb = None
     if recovery is not None:
-        perturb = {s: TickPerturbation(recovery[1], s, noise) for s in styles}
+        perturb = drivers or {s: TickPerturbation(recovery[1], s, noise) for s in styles}
 
     def on_step(step: PlanningStep) -> None:
         rows.append(

@@ -9,13 +9,18 @@ Table II per style (means over instances): samples (count, % of the view's total
 velocity (mean of the ``future`` v column), RMS acceleration (RMS of the ``future`` a column),
 RMS jerk (``features`` j_rms) and path length (along the ``future`` x, y from the ego origin).
 
-Views: all instances, the conformance-kept ones (S > threshold, the paper's filter) and the
+Views: all instances, the conformance-kept ones (S > threshold, the paper's filter), the
 unambiguous kept ones — kept and not ambiguous (``dataset.ambiguity``: every other style's choice
-within 0.3 m ADE of this one's), which is what ``stylevla export`` trains on by default.
+within 0.3 m ADE of this one's), which is what ``stylevla export`` trains on by default — and the
+unambiguous ones of all instances, what ``export --all`` trains on (the paper's stated intent of
+its filter, "ambiguous samples in which kinematics do not clearly reflect the assigned style",
+without the conformance score).
 
 Separability, per unordered style pair (A, B): over all states where both choices are known,
 i.e. instances of style A (their ``style_gap[B]``) and of style B (their ``style_gap[A]``), the
-share where both styles chose the same trajectory (gap < ``SAME_CHOICE_TOL``) and the mean ADE.
+share where both styles chose the same trajectory (gap < ``SAME_CHOICE_TOL``) and the mean ADE;
+over all states and over the unambiguous ones (where some style's choice differs: the states a
+training set after the ambiguity filter consists of).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import itertools
 import os
 import re
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -130,6 +135,18 @@ def _table_rows(
             **{k: _nanmean(metrics[k][m]) for k in TABLE_METRICS},
         }
     return rows
+
+
+def table_ii(rows: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Table II per style of planning-instance rows (their ``style``, ``future`` and
+    ``features``), with the same functions as the folder's views: e.g. of the rows an export
+    puts into its training split."""
+    rows = list(rows)
+    styles = np.asarray([str(r.get("style")) for r in rows], dtype=str)
+    future = pa.array([r.get("future") for r in rows], type=pa.list_(pa.list_(pa.float64())))
+    metrics = _future_metrics(future)
+    metrics["rms_jerk"] = _j_rms(pa.chunked_array([pa.array([r.get("features") for r in rows])]))
+    return _table_rows(styles, metrics, np.ones(len(rows), dtype=bool))
 
 
 def _separability(
@@ -309,9 +326,10 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
     Keys: ``n_instances``, ``n_shards``, ``n_scenarios``, ``filtered`` (whether conformance is
     filled), ``n_kept`` (None if not filtered), ``threshold`` (from filter.json, or None),
     ``n_ambiguous`` (all instances), ``n_unambiguous_kept`` (None if not filtered),
-    ``ambiguity_tol``, ``table`` = {"all": {style: row}, "kept": {style: row} | None,
-    "unambiguous": {style: row} | None}, ``kept_pct`` = {style: %}
-    (None if not filtered), ``separability`` = {"all": [...], "kept": [...] | None},
+    ``n_unambiguous`` (of all instances), ``ambiguity_tol``, ``table`` = {"all": {style: row},
+    "kept": {style: row} | None, "unambiguous": {style: row} | None, "unambiguous_all":
+    {style: row}}, ``kept_pct`` = {style: %} (None if not filtered), ``separability`` =
+    {"all": [...], "kept": [...] | None, "unambiguous": [...]},
     ``episodes`` (None if the manifest lists no scenarios), ``n_failures``, ``files`` (planned,
     planned without instances by end reason, skipped by reason group: ``_files``) and
     ``by_source`` / ``by_country`` (``_by_group`` rows per traffic source and country,
@@ -377,16 +395,19 @@ def dataset_stats(data_dir: str | os.PathLike[str]) -> dict[str, Any]:
         "threshold": threshold,
         "n_ambiguous": int(ambiguous.sum()),
         "n_unambiguous_kept": int((kept & ~ambiguous).sum()) if filtered else None,
+        "n_unambiguous": int((~ambiguous).sum()),
         "ambiguity_tol": AMBIGUITY_ADE_M,
         "table": {
             "all": _table_rows(styles, metrics, everything),
             "kept": _table_rows(styles, metrics, kept) if filtered else None,
             "unambiguous": _table_rows(styles, metrics, kept & ~ambiguous) if filtered else None,
+            "unambiguous_all": _table_rows(styles, metrics, ~ambiguous),
         },
         "kept_pct": kept_pct,
         "separability": {
             "all": _separability(styles, gaps, everything),
             "kept": _separability(styles, gaps, kept) if filtered else None,
+            "unambiguous": _separability(styles, gaps, ~ambiguous),
         },
         "episodes": _episodes(manifest),
         **_recovery_counts(table, kept, filtered),
@@ -426,6 +447,23 @@ _METRIC_HEAD = {
     "rms_jerk": ("RMS jerk", "m/s³", 3),
     "path_length": ("Path length", "m", 2),
 }
+
+
+def _style_table(title: str, rows: dict[str, dict[str, Any]]) -> Table:
+    """One Table II view: samples and the Table II metrics per style."""
+    u = Table(title=title)
+    u.add_column("Style")
+    u.add_column("Samples (%)", justify="right")
+    for key in TABLE_METRICS:
+        name, unit, _ = _METRIC_HEAD[key]
+        u.add_column(f"{name} ({unit})", justify="right")
+    for s, row in rows.items():
+        u.add_row(
+            s.capitalize(),
+            f"{row['samples']} ({row['pct']:.1f}%)",
+            *(_f(row[key], _METRIC_HEAD[key][2]) for key in TABLE_METRICS),
+        )
+    return u
 
 
 def format_stats(stats: dict[str, Any]) -> list[Table | Text]:
@@ -473,24 +511,19 @@ def format_stats(stats: dict[str, Any]) -> list[Table | Text]:
                 cells.append(_pair(krow[key] if filtered else _MISSING, row[key], digits))
             t.add_row(*cells)
         out.append(t)
-        unamb = stats["table"].get("unambiguous")
-        if unamb is not None:
-            u = Table(
-                title=f"Table II: unambiguous kept instances ({stats['n_unambiguous_kept']}; "
-                f"some other style's choice ≥ {stats['ambiguity_tol']:g} m ADE away)"
-            )
-            u.add_column("Style")
-            u.add_column("Samples (%)", justify="right")
-            for key in TABLE_METRICS:
-                name, unit, _ = _METRIC_HEAD[key]
-                u.add_column(f"{name} ({unit})", justify="right")
-            for s, row in unamb.items():
-                u.add_row(
-                    s.capitalize(),
-                    f"{row['samples']} ({row['pct']:.1f}%)",
-                    *(_f(row[key], _METRIC_HEAD[key][2]) for key in TABLE_METRICS),
+        tol = stats["ambiguity_tol"]
+        for key, title in (
+            ("unambiguous", f"unambiguous kept instances ({stats.get('n_unambiguous_kept')}; "),
+            ("unambiguous_all", f"unambiguous instances ({stats.get('n_unambiguous')}; "
+             "the training set of export --all; "),
+        ):  # fmt: skip
+            rows = stats["table"].get(key)
+            if rows is not None:
+                out.append(
+                    _style_table(
+                        f"Table II: {title}some other style's choice ≥ {tol:g} m ADE away)", rows
+                    )
                 )
-            out.append(u)
         out.append(
             Text(
                 f"ambiguous (every style's choice within {stats['ambiguity_tol']:g} m ADE): "
@@ -498,18 +531,22 @@ def format_stats(stats: dict[str, Any]) -> list[Table | Text]:
             )
         )
 
-        sep = Table(title="Style separability (all instances)")
+        sep = Table(title="Style separability (all instances; unambiguous ones)")
         sep.add_column("Styles")
         sep.add_column("States", justify="right")
         sep.add_column("Same choice %", justify="right")
         sep.add_column("Mean ADE (m)", justify="right")
+        sep.add_column("Same choice %, unambiguous", justify="right")
+        unamb_sep = {tuple(p["styles"]): p for p in stats["separability"].get("unambiguous") or []}
         for p in stats["separability"]["all"]:
             share = p["same_choice_share"]
+            u_share = unamb_sep.get(tuple(p["styles"]), {}).get("same_choice_share")
             sep.add_row(
                 " / ".join(p["styles"]),
                 str(p["n_states"]),
                 "–" if share is None else f"{100 * share:.1f}",
                 _f(p["mean_ade"], 3),
+                "–" if u_share is None else f"{100 * u_share:.1f}",
             )
         if stats["separability"]["all"]:
             out.append(sep)

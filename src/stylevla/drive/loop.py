@@ -178,6 +178,94 @@ def episode_command(episode: Episode, style: str, seed: int, held_out: bool) -> 
     return style_command(style, command_rng(seed, episode_id(episode, style)), held_out=held_out)
 
 
+@dataclass
+class Asked:
+    """One tick's question to a policy and its parsed answer (``ask_policy``)."""
+
+    row: dict  #: the planning-instance fields the prompt and the frame were written from
+    scene: Any  #: the scene of the row (None when neither the policy nor an animation needs it)
+    image: np.ndarray | None
+    answer: TickAnswer
+    parsed: Any  #: ``eval.parse.ParsedAnswer``, None when the policy gave no text
+    seconds: float  #: the answer's time
+    timing: dict[str, float]  #: seconds of ``prompt``, ``render``, ``parse`` and the ``tick``
+
+    @property
+    def ok(self) -> bool:
+        return self.parsed is not None and self.parsed.ok
+
+    @property
+    def failure(self) -> str:
+        """The failure's text (class first), empty for a parsed answer."""
+        if self.ok:
+            return ""
+        return self.answer.failure or self.parsed.failure
+
+    @property
+    def detail(self) -> str:
+        if self.ok:
+            return ""
+        return self.answer.failure or self.parsed.detail
+
+    def plan(self, state: EgoState) -> Plan:
+        """The plan of a parsed answer from ``state`` (the planner's own dense plan if given)."""
+        return self.answer.plan or Plan.from_answer(np.asarray(self.parsed.states), state)
+
+
+def ask_policy(
+    policy: Policy,
+    views: Views,
+    view: str,
+    episode: Episode,
+    style: str,
+    command: str,
+    state: EgoState,
+    executed: list[EgoState],
+    horizon_s: float,
+    index: int,
+    write_prompt=None,
+    need_scene: bool = False,
+) -> Asked:
+    """Ask ``policy`` at ``state`` with ``executed`` as the driven history: steps 1-4 of the
+    module docstring (prompt fields, frame, prompt, answer, parse). A runner error other than an
+    endpoint's is the tick's failure; ``EndpointError`` propagates."""
+    from stylevla.eval.parse import parse_answer
+    from stylevla.eval.runners.openai_runner import EndpointError
+    from stylevla.export.prompts import bev_prompt, fpv_prompt
+    from stylevla.render.scene import scene_for_instance
+
+    write_prompt = write_prompt or (bev_prompt if view == "bev" else fpv_prompt)
+    t_start = time.perf_counter()
+    row = prompt_row(episode, state, executed, horizon_s)
+    prompt = write_prompt(row, command, policy.template, horizon=horizon_s)
+    t_prompt = time.perf_counter()
+    scene = None
+    image = None
+    if policy.needs_image or need_scene:
+        scene = scene_for_instance(episode, row)
+    if policy.needs_image:
+        image = views.render(view, scene)
+    tick = Tick(episode, style, state, prompt, image, horizon_s, index)
+    t0 = time.perf_counter()
+    try:
+        answer = policy.answer(tick)
+    except EndpointError:
+        raise
+    except Exception as exc:  # the model failed this tick: recorded, the ego goes on
+        answer = TickAnswer("", failure=f"error: {type(exc).__name__}: {exc}"[:RAW_KEEP])
+    seconds = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    parsed = parse_answer(answer.text, horizon_s=horizon_s) if answer.failure is None else None
+    t_parse = time.perf_counter()
+    timing = {
+        "prompt": round(t_prompt - t_start, 6),
+        "render": round(t0 - t_prompt, 6),
+        "parse": round(t_parse - t1, 6),
+        "tick": round(t_parse - t_start, 6),
+    }
+    return Asked(row, scene, image, answer, parsed, seconds, timing)
+
+
 def drive_episode(
     episode: Episode,
     policy: Policy,
@@ -186,8 +274,6 @@ def drive_episode(
     views: Views | None = None,
 ) -> DriveResult:
     """Drive ``episode`` with ``policy`` commanded ``style`` (module docstring)."""
-    from stylevla.eval.parse import parse_answer
-    from stylevla.eval.runners.openai_runner import EndpointError
     from stylevla.export.prompts import bev_prompt, fpv_prompt
     from stylevla.render.scene import scene_for_instance
 
@@ -245,46 +331,26 @@ def drive_episode(
         end = end_at(state, moved=False)
         index = 0
         while end is None:
-            t_start = time.perf_counter()
-            row = prompt_row(live, state, executed, horizon)
-            prompt = write_prompt(row, command, policy.template, horizon=horizon)
-            t_prompt = time.perf_counter()
-            scene = None
-            image = None
-            if policy.needs_image or animator is not None:
-                scene = scene_for_instance(live, row)
-            if policy.needs_image:
-                image = views.render(config.view, scene)
-            tick = Tick(live, style, state, prompt, image, horizon, index)
-            t0 = time.perf_counter()
-            try:
-                answer = policy.answer(tick)
-            except EndpointError:
-                raise
-            except Exception as exc:  # the model failed this tick: recorded, the ego goes on
-                answer = TickAnswer("", failure=f"error: {type(exc).__name__}: {exc}"[:RAW_KEEP])
-            seconds = time.perf_counter() - t0
+            asked = ask_policy(
+                policy, views, config.view, live, style, command, state, executed, horizon, index,
+                write_prompt, need_scene=animator is not None,
+            )  # fmt: skip
+            scene, image = asked.scene, asked.image
             record: dict[str, Any] = {
                 "tick": index,
                 "step": state.time_step,
-                "seconds": round(seconds, 6),
+                "seconds": round(asked.seconds, 6),
             }
-            t1 = time.perf_counter()
-            parsed = (
-                parse_answer(answer.text, horizon_s=horizon) if answer.failure is None else None
-            )
-            if parsed is not None and parsed.ok:
-                plan = answer.plan or Plan.from_answer(np.asarray(parsed.states), state)
+            if asked.ok:
+                plan = asked.plan(state)
                 record.update(ok=True, failure=None)
             else:
-                failure = answer.failure or parsed.failure
                 record.update(
                     ok=False,
-                    failure=failure.split(":")[0].split(" ")[0],
-                    detail=(answer.failure or parsed.detail)[:RAW_KEEP],
-                    raw=(answer.text or "")[:RAW_KEEP],
+                    failure=asked.failure.split(":")[0].split(" ")[0],
+                    detail=asked.detail[:RAW_KEEP],
+                    raw=(asked.answer.text or "")[:RAW_KEEP],
                 )
-            t_parse = time.perf_counter()
             result.ticks.append(record)
             t_animate = time.perf_counter()
             if animator is not None:
@@ -309,10 +375,7 @@ def drive_episode(
                     break
             t_end = time.perf_counter()
             record["timing"] = {  # seconds: the tick's phases (``seconds`` is the answer's)
-                "prompt": round(t_prompt - t_start, 6),
-                "render": round(t0 - t_prompt, 6),
-                "parse": round(t_parse - t1, 6),
-                "tick": round(t_parse - t_start, 6),
+                **asked.timing,
                 "animate": round(t_exec - t_animate, 6),
                 "execute": round(t_end - t_exec, 6),
             }

@@ -63,6 +63,7 @@ import pyarrow.parquet as pq
 
 from stylevla.dataset.ambiguity import AMBIGUITY_ADE_M, future_ade, is_ambiguous
 from stylevla.dataset.instance import FUTURE_DT
+from stylevla.dataset.stats import table_ii
 from stylevla.dataset.store import DatasetStore, atomic_path, atomic_write_json
 from stylevla.export.answer import format_answer, truncate_future
 from stylevla.export.prompts import (
@@ -110,6 +111,7 @@ _COLUMNS = [
     "agents",
     "goal",
     "future",
+    "features",
     "style_futures",
     "kept",
     "bev_path",
@@ -651,6 +653,11 @@ def export_dataset(
         "counterfactual": sum(1 for s in extra if s["recovery"]),
     }
     counts.update({split: len(by_split[split]) for split in SPLITS})
+    # Table II of the factual clean training samples (after the ambiguity filter) beside the
+    # paper's: what the training set says about each style (docs/dataset.md)
+    counts["table_ii_train"] = table_ii(
+        row for s, row in zip(samples[:n_clean], kept_rows, strict=True) if s["split"] == "train"
+    )
     scenario_sources = _traffic_sources(store, kept_rows)
     summary: dict[str, Any] = {
         "settings": {
