@@ -130,6 +130,8 @@ _CFG = str(Path(__file__).parents[1] / "configs/train/compact_bev.yaml")
 _URL = "http://127.0.0.1:9/v1"
 #: command -> (argv with {P} for the path under test, the wrong things to pass as {P}).
 _IN = ("missing", "file", "empty")
+#: The rest of a one-scenario build in this process.
+_BUILD0 = ("--out", "{OUT}", "--workers", "0", "--limit", "1")
 COMMANDS: dict[str, tuple[list[str], tuple[str, ...]]] = {
     "stats": (["stats", "{P}"], (*_IN, "export", "run")),
     "filter": (["filter", "{P}"], (*_IN, "export", "run")),
@@ -205,6 +207,10 @@ COMMANDS: dict[str, tuple[list[str], tuple[str, ...]]] = {
     "build --out": (
         ["build", "bundled", "--out", "{P}", "--workers", "0", "--limit", "1"],
         ("file", "below_file", "export", "run"),
+    ),
+    "build --recovery-driver compact:": (
+        ["build", "bundled", "--recovery", "1", "--recovery-driver", "compact:{P}", *_BUILD0],
+        (*_IN, "dataset", "export"),
     ),
     "drive": (
         ["drive", "{P}", "--model", "baseline:ctra", "--out", "{OUT}", "--workers", "0"],
