@@ -88,7 +88,8 @@ def check_driver(spec: str, view: str) -> Policy:
 
 class LookaheadPlanner:
     """The rollout's planner, keeping the results the drivers planned ahead (module docstring):
-    ``plan`` answers a state planned ahead from the kept result (once), any other by planning."""
+    ``plan`` answers a state planned ahead from the kept result (once), any other by planning.
+    One per rollout: what was planned ahead and never executed goes with it."""
 
     def __init__(self, planner: FrenetStylePlanner) -> None:
         self._planner = planner
@@ -113,10 +114,6 @@ class LookaheadPlanner:
     def plan(self, state: EgoState, styles: tuple[str, ...]) -> StepResult:
         kept = self._ahead.pop((state, tuple(styles)), None)
         return kept if kept is not None else self._planner.plan(state, styles)
-
-    def forget(self) -> None:
-        """Drop what was planned ahead and not used (a state the rollout ended at)."""
-        self._ahead.clear()
 
 
 class ModelDriver:
