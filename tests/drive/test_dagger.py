@@ -32,8 +32,8 @@ def curved(tmp_path_factory):
     return load_episodes(path)[0][0]
 
 
-def _drive(episode, spec: str, styles=("default",)):
-    drivers, planner, views = model_drivers(episode, spec, "bev", styles, FAST, 0)
+def _drive(episode, spec: str, styles=("default",), view: str = "bev"):
+    drivers, planner, views = model_drivers(episode, spec, view, styles, FAST, 0)
     try:
         rows, summaries = rollout_rows(
             episode, FAST, styles, planner, recovery=(1, 5), drivers=drivers
@@ -80,6 +80,14 @@ def test_a_trained_compact_model_drives_with_its_own_frames(curved):
         assert d["driver_ticks"] == sum(r["style"] == style for r in rows)
     # each style is driven with its own command (one paraphrase per episode and style)
     assert drivers["default"].command != drivers["sporty"].command
+
+
+def test_the_shipped_fpv_model_drives_with_first_person_frames(curved):
+    pytest.importorskip("moderngl")
+    rows, _, drivers = _drive(curved, "compact:pretrained", view="fpv")
+    d = drivers["default"].summary()
+    assert d["driver"] == "compact:pretrained" and d["model_ticks"] > 0
+    assert d["driver_ticks"] == len(rows)
 
 
 def test_drivers_that_cannot_drive_are_refused_by_name():
