@@ -398,9 +398,10 @@ def run_scenario(
     Each planning problem is rolled out clean for every style, then ``config.recovery`` times
     with noise (``planner.recovery``; rollout k's seed is ``recovery_seed(config.seed, scenario
     id, problem id, k)``) or, with ``config.recovery_drivers``, driven by driver (k - 1) mod n
-    through ``drivers`` (``RecoveryDrivers``; the rollout's seed picks its commands), each with a fresh planner as the clean one. The recovery rollouts'
-    episode summaries carry ``recovery`` (k) and ``recovery_seed``; a driven one also the
-    model's ticks and the interventions (``drive.dagger.ModelDriver.summary``)."""
+    through ``drivers`` (``RecoveryDrivers``; the rollout's seed picks its commands), each with
+    a fresh planner as the clean one. The recovery rollouts' episode summaries carry
+    ``recovery`` (k) and ``recovery_seed``; a driven one also the model's ticks and the
+    interventions (``drive.dagger.ModelDriver.summary``)."""
     from stylevla.dataset.rows import rollout_rows
     from stylevla.dataset.store import DatasetStore
     from stylevla.planner.frenet import PlannerConfig

@@ -15,14 +15,15 @@ iteration's drives):
 - then the model is asked at the same state as a closed-loop tick asks it (``drive.loop
   .ask_policy``: the history of the states driven so far, the frame of ``view``, the style's
   command — one paraphrase per (episode, style, rollout), ``drive.loop.episode_command`` of the
-  rollout's seed — and the answer horizon), and its answer is followed with the perfect tracker for the
-  tick's five 0.1 s steps;
+  rollout's seed — and the answer horizon), and its answer is followed with the perfect tracker
+  for the tick's five 0.1 s steps;
 - **intervention**: where the model's answer fails to parse, or its tick would collide with an
   obstacle or leave the road (``drive.checks``, the closed loop's checks, the recorded obstacles
   as ``--agents replay``), or would end in a state from which the planner has no
   collision-free candidate for this style or cannot plan at all (``no_plan``: too close behind
-  a car, boxed in beside a parked one, turned against the road), the planner's own tick is executed instead — the expert takes over for that
-  tick (the gating of HG-DAgger, Kelly et al. 2019, in its simplest form). So a rollout goes on
+  a car, boxed in beside a parked one, turned against the road), the planner's own tick is
+  executed instead — the expert takes over for that tick (the gating of HG-DAgger, Kelly et al.
+  2019, in its simplest form). So a rollout goes on
   past the model's mistakes, and the states just before them, where it most needs a label, are
   labelled; the episode ends as any rollout does (goal, end of the obstacle data, no
   collision-free candidate after the planner's own tick). The ``no_plan`` check plans the
@@ -32,7 +33,7 @@ iteration's drives):
 Each style of a rollout has its own ``ModelDriver`` (a ``planner.rollout.Perturbation``): it keeps
 the states executed so far (the same as the rollout's, since it returns them) as the prompt's
 history, and counts the model's ticks and the interventions by reason (``counts``), which the
-build records with the episode. The model is built once per worker process (``worker_policy``)
+build records with the episode. The model is built once per worker process (``driver_policy``)
 and a compact model must have been trained on ``view`` (``compact.runner.check_view``).
 
 Layering: the build knows nothing of models; its caller hands it ``MODEL_DRIVERS`` (the
@@ -43,6 +44,7 @@ Layering: the build knows nothing of models; its caller hands it ``MODEL_DRIVERS
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import dataclass
 from typing import Any
 
 from stylevla.drive.checks import OFF_ROAD_M, EgoChecks
@@ -58,8 +60,8 @@ INTERVENTIONS: tuple[str, ...] = ("failed_answer", "collision", "off_road", "no_
 _POLICIES: dict[tuple[str, str], Policy] = {}
 
 
-def check_driver(spec: str, view: str) -> Policy:
-    """The policy of a driver spec, built (and kept for this process); ``ValueError`` with a
+def driver_policy(spec: str, view: str) -> Policy:
+    """The policy of a driver spec, built once per process and kept; ``ValueError`` with a
     one-line reason for a spec that cannot drive: the planner itself (its rollouts are the clean
     ones), a baseline that answers from logged futures, an unknown view, a compact model of the
     other view."""
@@ -84,6 +86,14 @@ def check_driver(spec: str, view: str) -> Policy:
                 raise
         _POLICIES[key] = policy
     return _POLICIES[key]
+
+
+def check_driver(spec: str, view: str) -> None:
+    """``ValueError`` with a one-line reason when ``spec`` cannot drive (``driver_policy``). The
+    model built to check it is released: the build's workers build their own, and a large model
+    is not kept in the parent beside them."""
+    driver_policy(spec, view)
+    _POLICIES.pop((spec, view)).close()
 
 
 class LookaheadPlanner:
@@ -116,34 +126,29 @@ class LookaheadPlanner:
         return kept if kept is not None else self._planner.plan(state, styles)
 
 
+@dataclass(frozen=True)
+class RolloutContext:
+    """What the drivers of one rollout share: the episode, the model and what it is shown, the
+    closed loop's checks and the rollout's planner (``model_drivers`` builds it)."""
+
+    episode: Episode
+    policy: Policy
+    spec: str  #: the driver as named (recorded with each episode)
+    view: str
+    views: Views
+    checks: EgoChecks
+    planner: LookaheadPlanner
+    styles: tuple[str, ...]  #: the rollout's styles, as the rollout plans them
+    horizon_s: float
+
+
 class ModelDriver:
     """The executed motion of one style of one model-driven rollout (module docstring)."""
 
-    def __init__(
-        self,
-        episode: Episode,
-        policy: Policy,
-        style: str,
-        view: str,
-        views: Views,
-        checks: EgoChecks,
-        horizon_s: float,
-        seed: int,
-        planner: LookaheadPlanner | None = None,
-        styles: tuple[str, ...] = (),
-        spec: str = "",
-    ) -> None:
-        self.episode = episode
-        self.policy = policy
+    def __init__(self, context: RolloutContext, style: str, seed: int) -> None:
+        self.context = context
         self.style = style
-        self.view = view
-        self.views = views
-        self.checks = checks
-        self.horizon_s = horizon_s
-        self.command = episode_command(episode, style, seed, held_out=False)
-        self.planner = planner
-        self.styles = styles or (style,)
-        self.spec = spec or policy.name
+        self.command = episode_command(context.episode, style, seed, held_out=False)
         self.executed: list[EgoState] = []
         self.tracker = PerfectTracker()
         self.ticks = 0
@@ -152,9 +157,10 @@ class ModelDriver:
     def _model_tick(self, state: EgoState) -> tuple[list[EgoState], EgoState] | str:
         """The model's tick from ``state`` (its 0.1 s states from ``state`` on and the state it
         reaches), or why the planner's replaces it."""
+        c = self.context
         asked = ask_policy(
-            self.policy, self.views, self.view, self.episode, self.style, self.command,
-            state, self.executed, self.horizon_s, self.ticks,
+            c.policy, c.views, c.view, c.episode, self.style, self.command,
+            state, self.executed, c.horizon_s, self.ticks,
         )  # fmt: skip
         if not asked.ok:
             return "failed_answer"
@@ -162,15 +168,14 @@ class ModelDriver:
         states = [state]
         for _ in range(ANSWER_STRIDE):
             nxt = self.tracker.step(states[-1], plan)
-            if self.checks.collision(nxt) is not None:
+            if c.checks.collision(nxt) is not None:
                 return "collision"
-            if self.checks.off_road(nxt) > OFF_ROAD_M:
+            if c.checks.off_road(nxt) > OFF_ROAD_M:
                 return "off_road"
             states.append(nxt)
-        if self.planner is not None:
-            ahead = self.planner.plan_ahead(states[-1], self.styles)
-            if ahead is None or ahead.trajectories.get(self.style) is None:
-                return "no_plan"
+        ahead = c.planner.plan_ahead(states[-1], c.styles)
+        if ahead is None or ahead.trajectories.get(self.style) is None:
+            return "no_plan"
         return states[:-1], states[-1]
 
     def apply(self, executed: list[EgoState], end: EgoState) -> tuple[list[EgoState], EgoState]:
@@ -189,7 +194,7 @@ class ModelDriver:
     def summary(self) -> dict[str, Any]:
         """What the build records with the episode: the model's ticks and the interventions."""
         return {
-            "driver": self.spec,
+            "driver": self.context.spec,
             "driver_ticks": self.ticks,
             "model_ticks": int(self.counts["model"]),
             "interventions": {k: int(self.counts[k]) for k in INTERVENTIONS},
@@ -205,41 +210,33 @@ def model_drivers(
     seed: int,
 ) -> tuple[dict[str, ModelDriver], LookaheadPlanner, Views]:
     """One ``ModelDriver`` per style of one rollout of ``episode`` (``seed``: the rollout's, which
-    picks the commands), the planner the rollout must use (``rollout_rows(planner=...)``: the drivers plan ahead with it) and the renderers they
-    share (close them after the rollout)."""
+    picks the commands), the planner the rollout must use (``rollout_rows(planner=...)``: the
+    drivers plan ahead with it) and the renderers they share (close them after the rollout)."""
     from stylevla.drive.agents import AgentWorld
 
-    policy = check_driver(spec, view)
+    policy = driver_policy(spec, view)
     policy.start_episode(episode)
-    views = Views(episode)
-    checks = EgoChecks(episode, AgentWorld(episode, "replay").table)
-    planner = LookaheadPlanner(FrenetStylePlanner(episode, config, styles))
-    drivers = {
-        s: ModelDriver(
-            episode, policy, s, view, views, checks, config.horizon_s, seed, planner, styles, spec
-        )
-        for s in styles
-    }
-    return drivers, planner, views
+    context = RolloutContext(
+        episode=episode,
+        policy=policy,
+        spec=spec,
+        view=view,
+        views=Views(episode),
+        checks=EgoChecks(episode, AgentWorld(episode, "replay").table),
+        planner=LookaheadPlanner(FrenetStylePlanner(episode, config, styles)),
+        styles=tuple(styles),
+        horizon_s=config.horizon_s,
+    )
+    drivers = {s: ModelDriver(context, s, seed) for s in styles}
+    return drivers, context.planner, context.views
 
 
 class ModelDrivers:
-    """``dataset.build.RecoveryDrivers`` of this module: ``check`` a spec, build the drivers of
-    one rollout (``model_drivers``). Stateless: pickles by reference to spawned and Ray workers."""
+    """``dataset.build.RecoveryDrivers`` of this module. Stateless: pickles by reference to
+    spawned and Ray workers, each of which builds its own model on first use."""
 
-    def check(self, spec: str, view: str) -> None:
-        check_driver(spec, view)
-
-    def __call__(
-        self,
-        episode: Episode,
-        spec: str,
-        view: str,
-        styles: tuple[str, ...],
-        planner_config: PlannerConfig,
-        seed: int,
-    ) -> tuple[dict[str, ModelDriver], LookaheadPlanner, Views]:
-        return model_drivers(episode, spec, view, styles, planner_config, seed)
+    check = staticmethod(check_driver)
+    __call__ = staticmethod(model_drivers)
 
 
 #: What ``build --recovery-driver`` hands ``dataset.build.build_dataset``.
