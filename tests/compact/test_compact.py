@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from stylevla.compact.prompt_inputs import BASE_STATE_DIM, LEAD_FEATURES, STATE_VECTOR_DIM
 from stylevla.compact.runner import CompactRunner
 from stylevla.compact.train import load_compact_config, load_model, save_model
 from stylevla.eval.evaluate import evaluate_run
@@ -110,6 +111,40 @@ def test_the_fpv_config_trains_on_fpv_frames_and_answers_valid_trajectories(
     for s in samples:
         parsed = parse_answer(runner.predict(s), 3.0)
         assert parsed.ok and parsed.states.shape == (6, 5) and np.isfinite(parsed.states).all()
+
+
+def test_lead_features_train_a_model_that_reads_the_lead_block(compact_export, tmp_path):
+    out = main_train(
+        CONFIG,
+        compact_overrides(
+            compact_export, tmp_path / "lead", lead_features="true", max_steps=10, save_steps=10
+        ),
+    )
+    saved = json.loads((out / "final" / "model_config.json").read_text())
+    assert saved["state_dim"] == STATE_VECTOR_DIM
+    runner = CompactRunner(out)
+    assert runner.model.state_std[BASE_STATE_DIM:].shape == (LEAD_FEATURES,)
+    for s in load_samples(compact_export, "test"):
+        parsed = parse_answer(runner.predict(s), 3.0)
+        assert parsed.ok and np.isfinite(parsed.states).all()
+
+
+def test_a_multi_modal_run_trains_its_mode_head_and_answers_one_mode(compact_export, tmp_path):
+    out = main_train(
+        CONFIG,
+        compact_overrides(compact_export, tmp_path / "modes", modes=3, max_steps=10, save_steps=10),
+    )
+    assert json.loads((out / "final" / "model_config.json").read_text())["modes"] == 3
+    logged = [r for r in read_log(out / "train_log.jsonl") if "loss_mode" in r]
+    assert logged and all(np.isfinite(r["loss_mode"]) for r in logged)
+    runner = CompactRunner(out)
+    for s in load_samples(compact_export, "test"):
+        parsed = parse_answer(runner.predict(s), 3.0)
+        assert parsed.ok and parsed.states.shape == (6, 5) and np.isfinite(parsed.states).all()
+    with pytest.raises(ValueError, match="modes"):
+        main_train(CONFIG, compact_overrides(compact_export, tmp_path / "bad", modes=2,
+                                              style_heads="true"))  # fmt: skip
+    assert not (tmp_path / "bad" / "final").exists()
 
 
 def test_unknown_style_word_still_gives_a_valid_trajectory(compact_run, compact_export):

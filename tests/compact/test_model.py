@@ -1,5 +1,6 @@
 """The compact network's pieces on small real tensors: the cruise gate, the frame crop, the
-kinematic decoder's rollout, and the network folded for inference."""
+kinematic decoder's rollout, the network folded for inference, and which part of the state
+vector a model reads."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from stylevla.compact.model import (
     kinematic_rollout,
     motion_prior,
 )
-from stylevla.compact.prompt_inputs import STATE_VECTOR_DIM
+from stylevla.compact.prompt_inputs import BASE_STATE_DIM, STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 
 
@@ -223,3 +224,85 @@ def test_the_kinematic_decoder_trains_its_controls_through_the_rollout():
     assert model.decoder[-1].weight.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="decoder must be one of"):
         CompactModelConfig(decoder="diffusion")
+
+
+def test_a_model_reads_the_lead_block_only_when_its_state_dim_has_it():
+    torch.manual_seed(0)
+    image = torch.zeros(2, 3, 32, 32)
+    text = torch.zeros(2, TEXT_DIM)
+    state = torch.zeros(2, STATE_VECTOR_DIM)
+    state[1, BASE_STATE_DIM:] = torch.tensor([1.0, 8.0, 2.0, 6.0, 0.75, 2.25])  # a lead closing
+    small = {"image_size": 32, "channels": (8, 8, 8, 8)}
+    for dim, differs in ((BASE_STATE_DIM, False), (STATE_VECTOR_DIM, True)):
+        model = CompactVLA(CompactModelConfig(state_dim=dim, **small)).eval()
+        model.set_state_stats(torch.zeros(STATE_VECTOR_DIM), torch.ones(STATE_VECTOR_DIM))
+        assert model.state_mean.shape == (dim,)
+        with torch.no_grad():
+            out = model(image, text, state)
+        assert (not torch.allclose(out[0], out[1])) == differs
+    with pytest.raises(ValueError, match="state_dim"):
+        CompactModelConfig(state_dim=183)
+
+
+def _two_mode_model() -> CompactVLA:
+    """A 2-mode model whose modes are constant: mode 0 answers residual 0, mode 1 residual 1
+    everywhere; its mode head prefers mode 1."""
+    cfg = CompactModelConfig(modes=2, image_size=32, channels=(8, 8, 8, 8), cruise_gate=False)
+    model = CompactVLA(cfg).eval()
+    last = model.decoder[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.cat([torch.zeros(30), torch.ones(30)]))
+        model.mode_head[-1].weight.zero_()
+        model.mode_head[-1].bias.copy_(torch.tensor([0.0, 1.0]))
+    return model
+
+
+def test_a_multi_modal_model_answers_its_most_likely_mode():
+    model = _two_mode_model()
+    image, text, state = (
+        torch.zeros(3, 3, 32, 32),
+        torch.zeros(3, TEXT_DIM),
+        torch.zeros(3, STATE_VECTOR_DIM),
+    )
+    residual, logits, gate = model.mode_outputs(image, text, state)
+    assert residual.shape == (3, 2, 6, 5) and logits.shape == (3, 2) and gate is None
+    with torch.no_grad():
+        out = model(image, text, state)
+    assert torch.equal(out, torch.ones(3, 6, 5))
+    for bad in ({"style_heads": True}, {"decoder": "kinematic"}, {"modes": 0}):
+        with pytest.raises(ValueError, match="modes"):
+            CompactModelConfig(modes=bad.pop("modes", 3), **bad)
+    with pytest.raises(ValueError, match="modes > 1"):
+        CompactVLA(CompactModelConfig()).mode_outputs(image, text, state)
+
+
+def test_winner_takes_all_trains_the_mode_nearest_each_target():
+    from stylevla.compact.train import _mode_batch, _Tensors
+    from stylevla.train.loss import HybridLoss, LossConfig
+
+    model = _two_mode_model()
+    n = 2
+    target_norm = torch.stack([torch.full((6, 5), 0.9), torch.full((6, 5), 0.1)])
+    batch = _Tensors(
+        images=torch.zeros(n, 3, 32, 32),
+        text=torch.zeros(n, TEXT_DIM),
+        states=torch.zeros(n, STATE_VECTOR_DIM),
+        prior=torch.zeros(n, 6, 5),
+        target_norm=target_norm,
+        target=target_norm,
+        current=torch.zeros(n, 5),
+        speeds=torch.ones(n),
+        yaw_rates=torch.zeros(n),
+        cruise=torch.zeros(n),
+    )
+    pred, no_gate, extra = _mode_batch(
+        model, batch, HybridLoss(LossConfig.from_variant("reg")), 0.5
+    )
+    assert no_gate is None
+    assert torch.equal(pred[0], torch.ones(6, 5)) and torch.equal(pred[1], torch.zeros(6, 5))
+    logits = torch.tensor([[0.0, 1.0], [0.0, 1.0]])
+    want = 0.5 * torch.nn.functional.cross_entropy(logits, torch.tensor([1, 0]))
+    torch.testing.assert_close(extra["loss_mode"], want)
+    extra["loss_mode"].backward()
+    assert model.mode_head[-1].bias.grad.abs().sum() > 0  # the head learns which mode wins

@@ -9,12 +9,19 @@ import pytest
 
 from stylevla.compact.prompt_inputs import (
     AGENT_FEATURES,
+    BASE_STATE_DIM,
     HISTORY_FEATURES,
+    LEAD_CLIP_DECEL,
+    LEAD_CLIP_INV_TTC,
+    LEAD_FEATURES,
+    LEAD_MIN_GAP_M,
+    LEAD_RANGE_M,
     MIRROR_SIGNS,
     STATE_VECTOR_DIM,
     state_vector,
     state_vectors,
 )
+from stylevla.constants import EGO_LENGTH
 from stylevla.dataset.instance import HISTORY_STEPS, MAX_AGENTS
 from stylevla.export.prompt_parse import parse_prompt
 from stylevla.export.prompts import bev_prompt, fpv_prompt
@@ -106,6 +113,7 @@ def test_mirror_signs_give_the_state_vector_of_the_mirrored_scene(row):
     hist[:, 2] = [0.4, 0.3, 0.2, 0.15, 0.05, 0.0]
     hist[:, 5] = [0.05, 0.04, 0.03, 0.02, 0.01, 0.0]
     row["ego_history"] = hist.tolist()
+    row["agents"].append(_agent(20.0, 0.6, 3.0, heading=0.05))  # a lead, on a curving path
     mirrored = {**row, "ego_history": (hist * [1, 1, -1, 1, 1, -1]).tolist()}
     mirrored["agents"] = [{**a, "y": -a["y"], "heading": -a["heading"]} for a in row["agents"]]
     mirrored["goal"] = {**row["goal"], "y": -row["goal"]["y"]}
@@ -113,3 +121,60 @@ def test_mirror_signs_give_the_state_vector_of_the_mirrored_scene(row):
     want = state_vector(parse_prompt(bev_prompt(mirrored, "Comfort please.")))
     np.testing.assert_allclose(vec * MIRROR_SIGNS, want, atol=1e-6)
     assert (vec * MIRROR_SIGNS != vec).any()
+    assert vec[BASE_STATE_DIM] == 1.0  # the lead block reads the same on either side
+
+
+def _lead(row) -> np.ndarray:
+    return state_vector(parse_prompt(bev_prompt(row, "Drive.")))[BASE_STATE_DIM:]
+
+
+def _agent(x: float, y: float, v: float, heading: float = 0.0, **kw) -> dict:
+    return {"id": 1, "type": "car", "x": x, "y": y, "v": v, "heading": heading,
+            "length": 4.0, "width": 1.8, **kw}  # fmt: skip
+
+
+def test_the_lead_is_the_nearest_agent_in_the_corridor_ahead(row):
+    v0 = row["ego_history"][-1][3]
+    row["agents"] = [
+        _agent(10.0, -3.5, 0.0),  # nearer, but in the next lane
+        _agent(-8.0, 0.0, 9.0),  # behind
+        _agent(20.0, 0.5, 3.0),  # the lead
+        _agent(28.0, 0.0, 2.0),  # ahead of the lead
+    ]
+    gap = 20.0 - 0.5 * (4.0 + EGO_LENGTH)
+    closing = v0 - 3.0
+    np.testing.assert_allclose(
+        _lead(row),
+        [1.0, gap, 3.0, closing, closing / gap, closing**2 / (2 * gap)],
+        rtol=1e-5,
+    )
+    assert len(_lead(row)) == LEAD_FEATURES
+
+
+def test_the_corridor_follows_the_arc_the_ego_is_on(row):
+    """A left turn at 0.3 rad/s: the agent on the arc 20 m ahead is the lead, the one straight
+    ahead is off the road the ego is on (and a wider truck still counts as in it)."""
+    hist = np.asarray(row["ego_history"], dtype=float)
+    hist[:, 5] = 0.3 * hist[:, 0]  # heading = ω t, the history's fitted yaw rate ω
+    row["ego_history"] = hist.tolist()
+    kappa = 0.3 / hist[-1, 3]
+    on_arc = 0.5 * kappa * 20.0**2
+    row["agents"] = [_agent(15.0, 0.0, 0.0), _agent(20.0, on_arc - 0.4, 5.0, heading=0.4)]
+    lead = _lead(row)
+    assert lead[0] == 1.0 and lead[1] == pytest.approx(20.0 - 0.5 * (4.0 + EGO_LENGTH), abs=1e-4)
+    assert lead[2] == pytest.approx(5.0 * math.cos(0.4 - kappa * 20.0), abs=1e-4)
+
+
+def test_no_lead_reads_as_nothing_closing(row):
+    v0 = row["ego_history"][-1][3]
+    want = [0.0, LEAD_RANGE_M, v0, 0.0, 0.0, 0.0]
+    np.testing.assert_allclose(_lead(row), want, rtol=1e-6)  # the truck is in the next lane
+    fpv = state_vector(parse_prompt(fpv_prompt(row, "Drive.")))[BASE_STATE_DIM:]
+    np.testing.assert_allclose(fpv, want, rtol=1e-6)  # FPV prompts list nobody
+    row["agents"] = [_agent(12.0, 0.0, 20.0)]  # a faster lead: not closing
+    lead = _lead(row)
+    assert lead[0] == 1.0 and lead[3] < 0 and lead[4] == 0.0 and lead[5] == 0.0
+    row["agents"] = [_agent(4.0, 0.0, 0.0)]  # overlapping: the gap is 0, the rest clipped
+    lead = _lead(row)
+    assert lead[1] == 0.0 and v0 / LEAD_MIN_GAP_M > LEAD_CLIP_INV_TTC
+    assert lead[4] == LEAD_CLIP_INV_TTC and lead[5] == LEAD_CLIP_DECEL

@@ -22,20 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from stylevla.compact.prompt_inputs import state_vectors
+from stylevla.compact.prompt_inputs import prior_yaw_rates, state_vectors
 from stylevla.eval.samples import load_samples
 from stylevla.export.answer import parse_answer_strict
 from stylevla.export.llava import META_NAME, export_template
-from stylevla.export.prompt_parse import ParsedPrompt, parse_prompt
+from stylevla.export.prompt_parse import parse_prompt
 from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate
-from stylevla.kinematics import fit_yaw_rate, fit_yaw_rates
 from stylevla.styles import STYLES
 
-#: Bound of the history's fitted yaw rate used by the motion prior (rad/s): a noisy fit on a
-#: slow vehicle must not make the prior spin.
-MAX_PRIOR_YAW_RATE = 1.0
-#: Bumped when the cached arrays change meaning (3: every style's future, ``style_targets``).
-CACHE_VERSION = 3
+#: Bumped when the cached arrays change meaning (3: every style's future, ``style_targets``;
+#: 4: the state vectors' lead block).
+CACHE_VERSION = 4
 
 
 #: (left, top, right, bottom) fractions of a frame.
@@ -79,18 +76,6 @@ class CompactBatch:
         return len(self.commands)
 
 
-def prior_yaw_rates(parsed: Sequence[ParsedPrompt]) -> np.ndarray:
-    """(N,) yaw rates of the motion prior: each history's fitted rate, bounded by
-    ``MAX_PRIOR_YAW_RATE`` (one array call when the histories have one length)."""
-    hists = [np.asarray(p.history, dtype=np.float64) for p in parsed]
-    if len({h.shape for h in hists}) == 1:
-        h = np.stack(hists)
-        rates = fit_yaw_rates(h[..., 0], h[..., 5])
-    else:
-        rates = np.array([fit_yaw_rate(h[:, 0], h[:, 5]) for h in hists])
-    return np.clip(rates, -MAX_PRIOR_YAW_RATE, MAX_PRIOR_YAW_RATE).astype(np.float32)
-
-
 def encode_inputs(
     prompts: Sequence[str],
     images: Sequence[np.ndarray],
@@ -100,15 +85,16 @@ def encode_inputs(
     (``image_array``); a prompt whose answer instruction is not the template's has horizon NaN
     (the model answers its own horizon)."""
     parsed = [parse_prompt(p, template) for p in prompts]
+    yaw_rates = prior_yaw_rates(parsed)
     return CompactBatch(
         images=np.stack(images) if len(images) else np.zeros((0, 3, 1, 1), np.uint8),
         commands=[p.command for p in parsed],
-        states=state_vectors(parsed),
+        states=state_vectors(parsed, yaw_rates),
         speeds=np.array([p.current_speed for p in parsed], dtype=np.float32),
         horizons=np.array(
             [np.nan if p.horizon is None else p.horizon for p in parsed], dtype=np.float32
         ),
-        yaw_rates=prior_yaw_rates(parsed),
+        yaw_rates=yaw_rates,
     )
 
 

@@ -5,7 +5,8 @@ Design:
   ``image_size``², flattened from a 6×6 map so where things are is kept (a global pool would
   lose the road's direction);
 - language: the frozen command embedding (``text.CommandEncoder``) through one linear layer;
-- state: the prompt's numbers (``prompt_inputs.state_vector``), standardised with statistics
+- state: the prompt's numbers (``prompt_inputs.state_vector``; with ``state_dim`` 186 also the
+  lead block, the nearest agent in the corridor ahead), standardised with statistics
   fitted on the training split and stored as buffers (std floored, z clipped, so a feature rare
   in training cannot blow up at test time), through a two-layer MLP;
 - action decoder: an MLP over the concatenation, predicting the T × 5 states as a residual
@@ -22,6 +23,13 @@ Design:
   of the answers). A regression never outputs exactly that, only ``|a| ≈ 0.01``; where the gate
   says so the answer is the exact velocity-keeping profile (``v = v0``, ``a = 0``), the
   positions and headings still the regression's;
+- modes (``modes`` > 1): the decoder gives that many answers and a small head the logit of
+  each; the answer is the most likely one. Trained winner-takes-all (``compact.train``): only
+  the mode nearest the target (in the loss's own terms) is regressed, and the head learns to
+  pick it. Where the planner's answers from similar states split — brake behind the slower car
+  or change lanes past it — a single regression answers their mean, a half lane change with
+  half the braking, which drives into the car (``docs/closed_loop.md``); one mode per choice
+  does not;
 - ``image_crop``: the part of the frame the CNN sees, as fractions (left, top, right, bottom),
   e.g. the road ahead of a heading-up BEV at a finer resolution than the whole frame gives;
 - style heads (``style_heads``): the command stops being one more input of the decoder and
@@ -42,7 +50,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import Tensor, nn
 
-from stylevla.compact.prompt_inputs import HISTORY_FEATURES, STATE_VECTOR_DIM
+from stylevla.compact.prompt_inputs import BASE_STATE_DIM, HISTORY_FEATURES, STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 from stylevla.dataset.instance import HISTORY_STEPS
 from stylevla.kinematics import FUTURE_DT, ctrv_arc, wrap_angle
@@ -79,15 +87,30 @@ class CompactModelConfig:
     state_hidden: int = 256
     hidden: int = 512
     dropout: float = 0.1
-    state_dim: int = STATE_VECTOR_DIM
+    #: the first this many numbers of the state vector are read: ``BASE_STATE_DIM`` (history,
+    #: agents, goal) or ``STATE_VECTOR_DIM`` (and the lead block)
+    state_dim: int = BASE_STATE_DIM
     cruise_gate: bool = True
     image_crop: tuple[float, float, float, float] | None = None
     decoder: str = "states"  #: "states" (residual states) or "kinematic" (a, ω controls)
     style_heads: bool = False  #: one decoder head per style, mixed by a command classifier
+    modes: int = 1  #: answers of the decoder; the one ``mode_head`` rates most likely is given
 
     def __post_init__(self) -> None:
+        if self.state_dim not in (BASE_STATE_DIM, STATE_VECTOR_DIM):
+            raise ValueError(
+                f"state_dim must be {BASE_STATE_DIM} (no lead block) or {STATE_VECTOR_DIM}, "
+                f"got {self.state_dim}"
+            )
         if self.decoder not in DECODERS:
             raise ValueError(f"decoder must be one of {DECODERS}, got {self.decoder!r}")
+        if self.modes < 1:
+            raise ValueError(f"modes must be >= 1, got {self.modes}")
+        if self.modes > 1 and (self.style_heads or self.decoder != "states"):
+            raise ValueError(
+                "modes > 1 needs the states decoder and no style heads (the mode nearest the "
+                "target is picked in residual states, one head per answer)"
+            )
         crop = self.image_crop
         if crop is not None:
             if len(crop) != 4:
@@ -286,10 +309,17 @@ class CompactVLA(nn.Module):
             nn.Dropout(cfg.dropout),
             nn.Linear(cfg.hidden, cfg.hidden),
             nn.ReLU(),
-            nn.Linear(cfg.hidden, self.heads * cfg.horizon_steps * self.outputs_per_step),
+            nn.Linear(
+                cfg.hidden, self.heads * cfg.modes * cfg.horizon_steps * self.outputs_per_step
+            ),
         )
         self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
         self.register_buffer("state_std", torch.ones(cfg.state_dim))
+        self.mode_head: nn.Module | None = None
+        if cfg.modes > 1:
+            self.mode_head = nn.Sequential(
+                nn.Linear(fused, GATE_HIDDEN), nn.ReLU(), nn.Linear(GATE_HIDDEN, cfg.modes)
+            )
         self.gate: nn.Module | None = None
         if cfg.cruise_gate:  # on a forked RNG: the dropout masks of training stay as without it
             with torch.random.fork_rng():
@@ -308,9 +338,11 @@ class CompactVLA(nn.Module):
         return 5 if self.config.decoder == "states" else 2
 
     def set_state_stats(self, mean: Tensor, std: Tensor) -> None:
-        """Standardisation of the state vector (fitted on the training split)."""
-        self.state_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
-        self.state_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(STD_FLOOR))
+        """Standardisation of the state vector (fitted on the training split; statistics of a
+        longer vector are cut to the numbers this model reads)."""
+        n = self.config.state_dim
+        self.state_mean.copy_(torch.as_tensor(mean, dtype=torch.float32)[:n])
+        self.state_std.copy_(torch.as_tensor(std, dtype=torch.float32)[:n].clamp_min(STD_FLOOR))
 
     def fused_for_inference(self) -> CompactVLA:
         """A copy in eval mode with each conv + batch norm + ReLU folded into one conv (about
@@ -333,15 +365,34 @@ class CompactVLA(nn.Module):
 
     def outputs(self, image: Tensor, text: Tensor, state: Tensor) -> tuple[Tensor, Tensor | None]:
         """``image`` (B, 3, S, S) uint8 or float in [0, 1]; ``text`` (B, 384); ``state``
-        (B, STATE_VECTOR_DIM) raw. Returns the normalised residual (B, T, 5) and the cruise gate's
-        logit (B,) (None without a gate). The frame goes to the convolutions channels-last
-        (on a CPU about 1.4× faster to train and ~2× faster to answer a batch than NCHW)."""
+        (B, STATE_VECTOR_DIM) raw (the first ``state_dim`` numbers are read). Returns the
+        normalised residual (B, T, 5) — of the most likely mode with ``modes`` > 1 — and the
+        cruise gate's logit (B,) (None without a gate). The frame goes to the convolutions
+        channels-last (on a CPU about 1.4× faster to train and ~2× faster to answer a batch
+        than NCHW)."""
         if self.config.style_heads:
             return self.style_outputs(image, text, state).mixed()
+        if self.config.modes > 1:
+            residual, logits, gate = self.mode_outputs(image, text, state)
+            pick = logits.argmax(dim=-1)
+            return residual[torch.arange(len(pick), device=pick.device), pick], gate
         z = self._fused(image, state, self.text(text.float()))
         residual = self.decoder(z).reshape(-1, self.config.horizon_steps, self.outputs_per_step)
         gate = None if self.gate is None else self.gate(z.detach()).reshape(-1)
         return residual, gate
+
+    def mode_outputs(
+        self, image: Tensor, text: Tensor, state: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor | None]:
+        """Every mode's normalised residual (B, modes, T, 5), the modes' logits (B, modes) and
+        the cruise gate's logit (B,) (``modes`` > 1 only; inputs as ``outputs``)."""
+        if self.mode_head is None:
+            raise ValueError("mode_outputs needs a model with modes > 1")
+        cfg = self.config
+        z = self._fused(image, state, self.text(text.float()))
+        residual = self.decoder(z).reshape(-1, cfg.modes, cfg.horizon_steps, self.outputs_per_step)
+        gate = None if self.gate is None else self.gate(z.detach()).reshape(-1)
+        return residual, self.mode_head(z), gate
 
     def style_outputs(self, image: Tensor, text: Tensor, state: Tensor) -> StyleOutputs:
         """Every style head's residual and gate logit, and the command classifier's logits
@@ -372,8 +423,9 @@ class CompactVLA(nn.Module):
         parts = [self.vision(image)]
         if text_features is not None:
             parts.append(text_features)
+        state = state[:, : self.config.state_dim].float()  # a model without the lead block
         parts.append(
-            self.state(((state.float() - self.state_mean) / self.state_std).clamp(-Z_CLIP, Z_CLIP))
+            self.state(((state - self.state_mean) / self.state_std).clamp(-Z_CLIP, Z_CLIP))
         )
         return torch.cat(parts, dim=-1)
 

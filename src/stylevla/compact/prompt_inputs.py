@@ -7,6 +7,18 @@ export metadata. The prompt is read by the project's one reader, ``export.prompt
 module only turns a ``ParsedPrompt`` into numbers: history rows, agent slots (type one-hot) and
 the goal, each clipped to a documented range. FPV prompts have no agents section: the agent
 block is then all zeros ("nobody listed").
+
+The **lead block** (``LEAD_FEATURES`` numbers after the goal) is the same agent table read once
+more, as a driver reads it: the nearest agent in the ego's corridor ahead — the arc the ego is
+on (its speed and the yaw rate fitted to its history, ``prior_yaw_rates``, the motion prior's
+own), as wide as both vehicles plus ``LEAD_MARGIN_M`` — with its gap, its speed along the ego's
+path, the closing speed, the inverse time to collision and the deceleration that would stop the
+closing within the gap. The agent slots hold the same facts, but which slot is the lead changes
+from state to state (nearest first, not "ahead in my lane first"), and a small MLP on a few
+thousand states did not learn it: closed-loop drives ended mostly in the car ahead, braking at
+−1 m/s² with 1 s to collision (``docs/closed_loop.md``). A model reads the first
+``CompactModelConfig.state_dim`` numbers: 180 (``BASE_STATE_DIM``: history, agents, goal —
+every model trained before the block existed) or 186 (``STATE_VECTOR_DIM``, with it).
 """
 
 from __future__ import annotations
@@ -16,8 +28,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from stylevla.constants import EGO_LENGTH, EGO_WIDTH
 from stylevla.dataset.instance import HISTORY_STEPS, MAX_AGENTS
 from stylevla.export.prompt_parse import ParsedPrompt
+from stylevla.kinematics import fit_yaw_rate, fit_yaw_rates
 
 #: Agent type groups (CommonRoad ``ObstacleType`` values); anything else is "other".
 AGENT_TYPE_GROUPS: dict[str, tuple[str, ...]] = {
@@ -43,8 +57,25 @@ AGENT_FEATURES = 8 + N_TYPE_GROUPS
 #: Goal: x, y, distance, kind one-hot (shape, lanelet, route end), then (has, value) for
 #: time_min, time_max, v_min, v_max.
 GOAL_FEATURES = 14
+#: Lead: present, gap (m), speed along the ego's path (m/s), closing speed (m/s), inverse time
+#: to collision (1/s), deceleration that stops the closing within the gap (m/s²).
+LEAD_FEATURES = 6
+#: History, agents and goal: the state vector of models trained without the lead block.
+BASE_STATE_DIM = HISTORY_STEPS * HISTORY_FEATURES + MAX_AGENTS * AGENT_FEATURES + GOAL_FEATURES
 #: Length of ``state_vector`` (the compact model's numeric input; not the 5 of a state).
-STATE_VECTOR_DIM = HISTORY_STEPS * HISTORY_FEATURES + MAX_AGENTS * AGENT_FEATURES + GOAL_FEATURES
+STATE_VECTOR_DIM = BASE_STATE_DIM + LEAD_FEATURES
+#: Bound of the history's fitted yaw rate used by the motion prior and the lead's corridor
+#: (rad/s): a noisy fit on a slow vehicle must not make the prior spin.
+MAX_PRIOR_YAW_RATE = 1.0
+#: The prompt lists agents within 30 m: no lead reads as one this far away.
+LEAD_RANGE_M = 30.0
+#: Lateral room beyond both half widths within which an agent counts as in the corridor (m).
+LEAD_MARGIN_M = 0.3
+#: Gap below which the inverse TTC and the stopping deceleration are taken at this gap (m).
+LEAD_MIN_GAP_M = 0.5
+#: Clips of the inverse TTC (1/s) and of the stopping deceleration (m/s²).
+LEAD_CLIP_INV_TTC = 10.0
+LEAD_CLIP_DECEL = 20.0
 _GOAL_KINDS = ("shape", "lanelet", "route_end")
 #: Positions beyond this (m) are clipped: far goals only say "keep going that way".
 GOAL_CLIP_M = 150.0
@@ -102,6 +133,55 @@ def _agent_blocks(inputs: Sequence[ParsedPrompt]) -> np.ndarray:
     return out.reshape(len(inputs), -1)
 
 
+def prior_yaw_rates(parsed: Sequence[ParsedPrompt]) -> np.ndarray:
+    """(N,) yaw rates of the motion prior: each history's fitted rate, bounded by
+    ``MAX_PRIOR_YAW_RATE`` (one array call when the histories have one length)."""
+    hists = [np.asarray(p.history, dtype=np.float64) for p in parsed]
+    if len({h.shape for h in hists}) == 1:
+        h = np.stack(hists)
+        rates = fit_yaw_rates(h[..., 0], h[..., 5])
+    else:
+        rates = np.array([fit_yaw_rate(h[:, 0], h[:, 5]) for h in hists])
+    return np.clip(rates, -MAX_PRIOR_YAW_RATE, MAX_PRIOR_YAW_RATE).astype(np.float32)
+
+
+def _number(value) -> float:
+    """A finite float, or NaN for anything else (a missing or non-numeric cell)."""
+    if isinstance(value, (int, float)) and math.isfinite(float(value)):
+        return float(value)
+    return math.nan
+
+
+def lead_block(prompt: ParsedPrompt, yaw_rate: float) -> list[float]:
+    """The ``LEAD_FEATURES`` numbers of the nearest agent in the ego's corridor ahead (module
+    docstring), ``yaw_rate`` the ego's (rad/s). Without one: not present, the gap at
+    ``LEAD_RANGE_M``, the ego's own speed and nothing closing."""
+    v0 = prompt.current_speed
+    kappa = yaw_rate / max(v0, 1.0)  # curvature of the arc the ego is on
+    best: tuple[float, float] | None = None
+    for a in prompt.agents[:MAX_AGENTS]:
+        x, y, v, h = (_number(a.get(k)) for k in ("x", "y", "v", "heading"))
+        if not (x > 0.0 and math.isfinite(y) and math.isfinite(v) and math.isfinite(h)):
+            continue
+        length = _number(a.get("length"))
+        width = _number(a.get("width"))
+        length = length if length > 0 else EGO_LENGTH
+        width = width if width > 0 else EGO_WIDTH
+        if abs(y - 0.5 * kappa * x * x) > 0.5 * (width + EGO_WIDTH) + LEAD_MARGIN_M:
+            continue
+        gap = max(x - 0.5 * (length + EGO_LENGTH), 0.0)
+        if best is None or gap < best[0]:
+            best = (gap, v * math.cos(h - kappa * x))  # speed along the path's tangent there
+    if best is None:
+        return [0.0, LEAD_RANGE_M, min(v0, 60.0), 0.0, 0.0, 0.0]
+    gap, v_lead = best[0], max(-60.0, min(60.0, best[1]))
+    closing = max(-60.0, min(60.0, v0 - v_lead))
+    room = max(gap, LEAD_MIN_GAP_M)
+    inv_ttc = min(max(closing, 0.0) / room, LEAD_CLIP_INV_TTC)
+    decel = min(max(closing, 0.0) ** 2 / (2.0 * room), LEAD_CLIP_DECEL)
+    return [1.0, min(gap, LEAD_RANGE_M), v_lead, closing, inv_ttc, decel]
+
+
 def _goal_block(goal: dict[str, float | str | None]) -> list[float]:
     gx = _clipped(goal.get("x"), GOAL_CLIP_M)
     gy = _clipped(goal.get("y"), GOAL_CLIP_M)
@@ -124,10 +204,13 @@ def _history_block(history: np.ndarray) -> np.ndarray:
     return out.reshape(len(history), -1)
 
 
-def state_vectors(inputs: Sequence[ParsedPrompt]) -> np.ndarray:
-    """The (N, ``STATE_VECTOR_DIM``) float32 vectors of history, agents and goal (raw units; the model
-    standardises them with statistics fitted on its training split). Histories of one length
-    are handled as one array (a batch of prompts from one template)."""
+def state_vectors(
+    inputs: Sequence[ParsedPrompt], yaw_rates: np.ndarray | None = None
+) -> np.ndarray:
+    """The (N, ``STATE_VECTOR_DIM``) float32 vectors of history, agents, goal and lead (raw
+    units; the model standardises them with statistics fitted on its training split).
+    ``yaw_rates``: ``prior_yaw_rates(inputs)`` when the caller has them already. Histories of
+    one length are handled as one array (a batch of prompts from one template)."""
     n = len(inputs)
     out = np.zeros((n, STATE_VECTOR_DIM), dtype=np.float32)
     h_end = HISTORY_STEPS * HISTORY_FEATURES
@@ -139,9 +222,13 @@ def state_vectors(inputs: Sequence[ParsedPrompt]) -> np.ndarray:
             out[i, :h_end] = _history_block(np.asarray(p.history)[None])[0]
     a_end = h_end + MAX_AGENTS * AGENT_FEATURES
     out[:, h_end:a_end] = _agent_blocks(inputs)
-    out[:, a_end:] = np.array([_goal_block(p.goal) for p in inputs], dtype=np.float32).reshape(
-        n, GOAL_FEATURES
-    )
+    out[:, a_end:BASE_STATE_DIM] = np.array(
+        [_goal_block(p.goal) for p in inputs], dtype=np.float32
+    ).reshape(n, GOAL_FEATURES)
+    rates = prior_yaw_rates(inputs) if yaw_rates is None else yaw_rates
+    out[:, BASE_STATE_DIM:] = np.array(
+        [lead_block(p, float(w)) for p, w in zip(inputs, rates, strict=True)], dtype=np.float32
+    ).reshape(n, LEAD_FEATURES)
     return out
 
 
@@ -153,7 +240,7 @@ def _mirror_signs() -> np.ndarray:
     a_end = h_end + MAX_AGENTS * AGENT_FEATURES
     signs[h_end + 2 : a_end : AGENT_FEATURES] = -1.0  # agent y
     signs[h_end + 5 : a_end : AGENT_FEATURES] = -1.0  # agent sin(heading)
-    signs[a_end + 1] = -1.0  # goal y
+    signs[a_end + 1] = -1.0  # goal y (the lead block reads the same on either side)
     return signs
 
 

@@ -27,6 +27,7 @@ import torch
 from stylevla.compact.data import encode_inputs, image_array, load_image
 from stylevla.compact.model import CompactVLA
 from stylevla.compact.pretrained import resolve_model_path
+from stylevla.compact.prompt_inputs import STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 from stylevla.compact.train import (
     load_model,
@@ -142,7 +143,7 @@ def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., t
     example = (
         torch.zeros(1, 3, cfg.image_size, cfg.image_size, dtype=torch.uint8),
         torch.zeros(1, TEXT_DIM),
-        torch.zeros(1, cfg.state_dim),
+        torch.zeros(1, STATE_VECTOR_DIM),  # what encode_inputs gives; the model reads its part
         torch.ones(1),
         torch.zeros(1),
     )

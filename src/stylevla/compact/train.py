@@ -57,7 +57,7 @@ from stylevla.compact.model import (
     decode_states,
     motion_prior,
 )
-from stylevla.compact.prompt_inputs import MIRROR_SIGNS
+from stylevla.compact.prompt_inputs import BASE_STATE_DIM, MIRROR_SIGNS, STATE_VECTOR_DIM
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
@@ -68,7 +68,7 @@ from stylevla.styles import STYLES
 from stylevla.train.config import COMPACT_MODEL, config_from_dict, load_config_dict
 from stylevla.train.data import NORMALIZER_NAME, Normalizer
 from stylevla.train.figures import plot_train_dynamics, read_log
-from stylevla.train.loss import REGRESSION_VARIANTS, HybridLoss, LossConfig
+from stylevla.train.loss import REGRESSION_VARIANTS, HybridLoss, LossConfig, reg_loss_per_sample
 
 LOG_NAME = "train_log.jsonl"
 FIGURE_NAME = "train_dynamics.png"
@@ -105,6 +105,11 @@ class CompactConfig:
     image_crop: tuple[float, float, float, float] | None = CompactModelConfig.image_crop
     decoder: str = CompactModelConfig.decoder
     style_heads: bool = CompactModelConfig.style_heads
+    #: read the state vector's lead block too (``prompt_inputs``: the nearest agent in the
+    #: corridor ahead): the model's ``state_dim`` is then ``STATE_VECTOR_DIM``
+    lead_features: bool = False
+    modes: int = CompactModelConfig.modes
+    mode_weight: float = 1.0  #: weight of the mode head's cross-entropy (``modes`` > 1)
     #: which style heads a sample trains: ``all`` the styles whose future the export has from
     #: its state, ``own`` only the commanded one (style heads only)
     style_targets: Literal["all", "own"] = "all"
@@ -158,6 +163,7 @@ class CompactConfig:
         steps = self.horizon / FUTURE_DT
         if self.horizon <= 0 or abs(steps - round(steps)) > 1e-6:
             raise ValueError(f"horizon must be a positive multiple of {FUTURE_DT} s")
+        self.model_config()  # the network's own checks (modes, crop, decoder) before any data
 
     @property
     def horizon_steps(self) -> int:
@@ -171,6 +177,7 @@ class CompactConfig:
             if f.name in {g.name for g in dataclasses.fields(self)}
         }
         shared["channels"] = tuple(self.channels)
+        shared["state_dim"] = STATE_VECTOR_DIM if self.lead_features else BASE_STATE_DIM
         if self.image_crop is not None:
             shared["image_crop"] = tuple(self.image_crop)
         return CompactModelConfig(horizon_steps=self.horizon_steps, **shared)
@@ -371,6 +378,25 @@ def _style_head_batch(
         rows,
         {"loss_style": style_weight * loss_style},
     )
+
+
+def _mode_batch(model: CompactVLA, batch: _Tensors, loss_fn: HybridLoss, mode_weight: float):
+    """What one training step of a multi-modal model fits, winner takes all: of each sample's
+    modes the one nearest its target in the loss's own terms (``reg_loss_per_sample`` with the
+    loss's component weights) is the prediction the hybrid loss trains, and the mode head's
+    cross-entropy against that choice, times ``mode_weight``, is added."""
+    residual, logits, gate = model.mode_outputs(batch.images, batch.text, batch.states)
+    b, k = residual.shape[:2]
+    target = batch.target_norm[:, None].expand_as(residual).reshape(b * k, *residual.shape[2:])
+    with torch.no_grad():
+        dist = reg_loss_per_sample(
+            residual.detach().reshape(b * k, *residual.shape[2:]),
+            target,
+            loss_fn.reg_weights,
+        ).reshape(b, k)
+    winner = dist.argmin(dim=1)
+    loss_mode = torch.nn.functional.cross_entropy(logits, winner)
+    return residual[torch.arange(b), winner], gate, {"loss_mode": mode_weight * loss_mode}
 
 
 # --------------------------------------------------------------------------- saving
@@ -627,6 +653,9 @@ def train_compact(
                 pred, gate, target_norm, cruise, rows, extra = _style_head_batch(
                     model, batch, cfg.style_weight, cfg.style_other_share
                 )
+            elif cfg.modes > 1:
+                pred, gate, extra = _mode_batch(model, batch, loss_fn, cfg.mode_weight)
+                target_norm, cruise, rows = batch.target_norm, batch.cruise, batch
             else:
                 pred, gate = model.outputs(batch.images, batch.text, batch.states)
                 target_norm, cruise, rows, extra = batch.target_norm, batch.cruise, batch, {}

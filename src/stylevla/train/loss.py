@@ -183,12 +183,20 @@ def reg_loss(
     ``sample_mask`` (B,) drops samples (e.g. no response token); ``num_samples`` replaces the
     per-batch sample count for accumulation-invariant sums (see ``ce_loss``).
     """
+    per_sample = reg_loss_per_sample(pred, target, weights)
+    return _sample_reduce(per_sample, sample_mask, num_samples)
+
+
+def reg_loss_per_sample(
+    pred: Tensor, target: Tensor, weights: Tensor | tuple[float, ...] = TABLE_V_REG_WEIGHTS
+) -> Tensor:
+    """(B,) ``Σ_c w_c · MSE_c`` of each sample's (T, 5) normalised states: what ``reg_loss``
+    averages, and what picks the mode a multi-modal decoder trains (``compact.train``)."""
     if pred.shape != target.shape or pred.dim() != 3:
         raise ValueError(f"pred/target must be equal (B, T, C), got {pred.shape}, {target.shape}")
     w = torch.as_tensor(weights, dtype=torch.float32, device=pred.device)
     sq = (pred.float() - target.to(pred.device).float()) ** 2  # (B, T, C)
-    per_sample = (sq.mean(dim=1) * w).sum(dim=-1)  # (B,)
-    return _sample_reduce(per_sample, sample_mask, num_samples)
+    return (sq.mean(dim=1) * w).sum(dim=-1)
 
 
 def pikc_loss(
