@@ -13,6 +13,8 @@ mirror_prob: 0.0          # left-right mirror augmentation (measured: no gain on
 style_heads: false        # one decoder head per style, the command picks the head (docs/compact.md)
 style_targets: all        # style heads: each state trains every style's head (all) or its own (own)
 style_other_share: 1.0    # style heads: share of the other styles' futures per step (0.1-0.25: more accurate)
+lead_features: false      # the nearest agent in the corridor ahead as 6 more inputs (closed loop: no gain)
+modes: 1                  # K answers, the most likely one given, trained winner-takes-all (closed loop: no gain)
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4
