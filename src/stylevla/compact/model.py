@@ -28,8 +28,8 @@ Design:
   the mode nearest the target (in the loss's own terms) is regressed, and the head learns to
   pick it. Where the planner's answers from similar states split — brake behind the slower car
   or change lanes past it — a single regression answers their mean, a half lane change with
-  half the braking, which drives into the car (``docs/closed_loop.md``); one mode per choice
-  does not;
+  half the braking. Measured with 3 modes: no closed-loop gain beyond two seeds' spread, the
+  head unsure between its modes (``docs/closed_loop.md``), so 1 by default;
 - ``image_crop``: the part of the frame the CNN sees, as fractions (left, top, right, bottom),
   e.g. the road ahead of a heading-up BEV at a finer resolution than the whole frame gives;
 - style heads (``style_heads``): the command stops being one more input of the decoder and

@@ -14,9 +14,10 @@ on (its speed and the yaw rate fitted to its history, ``prior_yaw_rates``, the m
 own), as wide as both vehicles plus ``LEAD_MARGIN_M`` — with its gap, its speed along the ego's
 path, the closing speed, the inverse time to collision and the deceleration that would stop the
 closing within the gap. The agent slots hold the same facts, but which slot is the lead changes
-from state to state (nearest first, not "ahead in my lane first"), and a small MLP on a few
-thousand states did not learn it: closed-loop drives ended mostly in the car ahead, braking at
-−1 m/s² with 1 s to collision (``docs/closed_loop.md``). A model reads the first
+from state to state (nearest first, not "ahead in my lane first"); closed-loop drives end
+mostly in the car ahead, the model braking at −1 m/s² with 1 s to collision. Measured: the block
+did not change that beyond the spread of two training seeds (``docs/closed_loop.md``, "Every
+clean state, a lead block, three answers"), so it is off by default. A model reads the first
 ``CompactModelConfig.state_dim`` numbers: 180 (``BASE_STATE_DIM``: history, agents, goal —
 every model trained before the block existed) or 186 (``STATE_VECTOR_DIM``, with it).
 """
