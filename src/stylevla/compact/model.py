@@ -372,14 +372,11 @@ class CompactVLA(nn.Module):
         than NCHW)."""
         if self.config.style_heads:
             return self.style_outputs(image, text, state).mixed()
-        if self.config.modes > 1:
-            residual, logits, gate = self.mode_outputs(image, text, state)
-            pick = logits.argmax(dim=-1)
-            return residual[torch.arange(len(pick), device=pick.device), pick], gate
-        z = self._fused(image, state, self.text(text.float()))
-        residual = self.decoder(z).reshape(-1, self.config.horizon_steps, self.outputs_per_step)
-        gate = None if self.gate is None else self.gate(z.detach()).reshape(-1)
-        return residual, gate
+        residual, z, gate = self._mode_residuals(image, text, state)
+        if self.mode_head is None:
+            return residual[:, 0], gate
+        pick = self.mode_head(z).argmax(dim=-1)
+        return residual[torch.arange(len(pick), device=pick.device), pick], gate
 
     def mode_outputs(
         self, image: Tensor, text: Tensor, state: Tensor
@@ -388,11 +385,19 @@ class CompactVLA(nn.Module):
         the cruise gate's logit (B,) (``modes`` > 1 only; inputs as ``outputs``)."""
         if self.mode_head is None:
             raise ValueError("mode_outputs needs a model with modes > 1")
+        residual, z, gate = self._mode_residuals(image, text, state)
+        return residual, self.mode_head(z), gate
+
+    def _mode_residuals(
+        self, image: Tensor, text: Tensor, state: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor | None]:
+        """The decoder's residuals (B, modes, T, k) — one mode without ``modes`` — the fused
+        features they come from and the cruise gate's logit (B,) (models without style heads)."""
         cfg = self.config
         z = self._fused(image, state, self.text(text.float()))
         residual = self.decoder(z).reshape(-1, cfg.modes, cfg.horizon_steps, self.outputs_per_step)
         gate = None if self.gate is None else self.gate(z.detach()).reshape(-1)
-        return residual, self.mode_head(z), gate
+        return residual, z, gate
 
     def style_outputs(self, image: Tensor, text: Tensor, state: Tensor) -> StyleOutputs:
         """Every style head's residual and gate logit, and the command classifier's logits

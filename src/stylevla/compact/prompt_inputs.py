@@ -99,6 +99,13 @@ def _given(value: float | str | None, clip: float) -> tuple[float, float]:
     return 1.0, _clipped(value, clip)
 
 
+def _number(value) -> float:
+    """A finite float, or NaN for anything else (a missing or non-numeric cell)."""
+    if isinstance(value, (int, float)) and math.isfinite(float(value)):
+        return float(value)
+    return math.nan
+
+
 #: The numeric agent fields in state-vector order, and the range each is clipped to.
 _AGENT_FIELDS = ("x", "y", "v", "heading", "length", "width")
 _AGENT_CLIPS = np.array([100.0, 100.0, 60.0, 10.0, 30.0, 10.0])
@@ -117,10 +124,7 @@ def _agent_blocks(inputs: Sequence[ParsedPrompt]) -> np.ndarray:
     try:
         values = np.array(raw, dtype=np.float64)
     except (TypeError, ValueError):  # a field that is no number (None, text) counts as missing
-        values = np.array(
-            [[v if isinstance(v, (int, float)) else math.nan for v in r] for r in raw],
-            dtype=np.float64,
-        )
+        values = np.array([[_number(v) for v in r] for r in raw], dtype=np.float64)
     values = np.clip(np.where(np.isfinite(values), values, 0.0), -_AGENT_CLIPS, _AGENT_CLIPS)
     rows, slots = np.array(where).T
     heading = values[:, 3]
@@ -144,13 +148,6 @@ def prior_yaw_rates(parsed: Sequence[ParsedPrompt]) -> np.ndarray:
     else:
         rates = np.array([fit_yaw_rate(h[:, 0], h[:, 5]) for h in hists])
     return np.clip(rates, -MAX_PRIOR_YAW_RATE, MAX_PRIOR_YAW_RATE).astype(np.float32)
-
-
-def _number(value) -> float:
-    """A finite float, or NaN for anything else (a missing or non-numeric cell)."""
-    if isinstance(value, (int, float)) and math.isfinite(float(value)):
-        return float(value)
-    return math.nan
 
 
 def lead_block(prompt: ParsedPrompt, yaw_rate: float) -> list[float]:
