@@ -166,13 +166,13 @@ def latacc(data_dir: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------- rollout
-def _rollout_one(args: tuple[str, float]) -> tuple[str, str | None, list[tuple]]:
+def _rollout_one(args: tuple[str, float, int]) -> tuple[str, str | None, list[tuple]]:
     from stylevla.dataset.rows import rollout_rows
     from stylevla.planner.frenet import PlannerConfig, VehicleParams, peak_lateral_acceleration
     from stylevla.scenarios.load import ScenarioError, load_episodes
 
-    path, a_lat = args
-    config = PlannerConfig(vehicle=VehicleParams(a_lat_max=a_lat))
+    path, a_lat, samples = args
+    config = PlannerConfig(samples=samples, vehicle=VehicleParams(a_lat_max=a_lat))
     try:
         episodes, _ = load_episodes(Path(path))
         out = []
@@ -192,18 +192,22 @@ def _rollout_one(args: tuple[str, float]) -> tuple[str, str | None, list[tuple]]
         return path, str(exc).splitlines()[0][:100], []
 
 
-def rollout(files: list[Path], a_lat: float, workers: int) -> None:
+def rollout(files: list[Path], a_lat: float, workers: int, samples: int) -> None:
     """Plan FILES closed-loop (first planning problem each) without writing a dataset and print
-    Table II (all states), per-pair same-choice shares, ambiguous share and |v²κ| per style."""
+    Table II (all states), per-pair same-choice shares (all and unambiguous states), ambiguous
+    share and |v²κ| per style; ``samples`` is the planner's candidate count per step."""
     import multiprocessing as mp
 
     from stylevla.dataset.ambiguity import is_ambiguous
 
     with mp.Pool(workers) as pool:
-        results = pool.map(_rollout_one, [(str(f), a_lat) for f in files], chunksize=1)
+        results = pool.map(_rollout_one, [(str(f), a_lat, samples) for f in files], chunksize=1)
     rows = [r for _, err, rs in results if err is None for r in rs]
     failed = [(Path(p).name, err) for p, err, _ in results if err is not None]
-    print(f"a_lat_max = {a_lat:g} m/s²: {len(rows)} states from {len(files) - len(failed)} files")
+    print(
+        f"a_lat_max = {a_lat:g} m/s², {samples} samples: {len(rows)} states from "
+        f"{len(files) - len(failed)} files"
+    )
     for name, err in failed:
         print(f"  failed {name}: {err}")
     amb = [is_ambiguous(g) for *_, g in rows]
@@ -222,19 +226,23 @@ def rollout(files: list[Path], a_lat: float, workers: int) -> None:
             f"{np.percentile(lat, 95):>7.2f}{lat.max():>7.2f}{100 * np.mean(lat > 4):>6.1f}"
             f"{100 * np.mean(lat > 6):>6.1f}"
         )
-    same: dict[tuple[str, str], list[bool]] = defaultdict(list)
-    for _, style, *_, gaps in rows:
-        for other, g in gaps.items():
-            a, b = sorted((style, other), key=STYLES.index)
-            same[(a, b)].append(g < 1e-6)
-    print(
-        "same choice %: "
-        + " ".join(
-            f"{a[:3]}/{b[:3]}={100 * np.mean(same[(a, b)]):.0f}"
-            for a, b in itertools.combinations(STYLES, 2)
-            if same[(a, b)]
+    for label, subset in (
+        ("all", rows),
+        ("unambiguous", [r for r, a in zip(rows, amb, strict=True) if not a]),
+    ):
+        same: dict[tuple[str, str], list[bool]] = defaultdict(list)
+        for _, style, *_, gaps in subset:
+            for other, g in gaps.items():
+                a, b = sorted((style, other), key=STYLES.index)
+                same[(a, b)].append(g < 1e-6)
+        print(
+            f"same choice % ({label} states): "
+            + " ".join(
+                f"{a[:3]}/{b[:3]}={100 * np.mean(same[(a, b)]):.0f}"
+                for a, b in itertools.combinations(STYLES, 2)
+                if same[(a, b)]
+            )
         )
-    )
 
 
 def main() -> None:
@@ -252,13 +260,14 @@ def main() -> None:
     ro.add_argument("files", nargs="+", type=Path)
     ro.add_argument("--a-lat-max", type=float, default=4.0)
     ro.add_argument("--workers", type=int, default=2)
+    ro.add_argument("--samples", type=int, default=400, help="planner candidates per step")
     args = parser.parse_args()
     if args.cmd == "costs":
         files = [p for a in args.files for p in (sorted(a.glob("*.xml")) if a.is_dir() else [a])]
         cost_scales(files, args.max_steps)
     elif args.cmd == "rollout":
         files = [p for a in args.files for p in (sorted(a.glob("*.xml")) if a.is_dir() else [a])]
-        rollout(files, args.a_lat_max, args.workers)
+        rollout(files, args.a_lat_max, args.workers, args.samples)
     elif args.cmd == "families":
         families(args.data_dir, args.tol)
     else:

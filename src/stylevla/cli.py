@@ -167,6 +167,19 @@ def _build_limits() -> tuple[float, float]:
     help="Candidate trajectories per planning step (about).",
 )
 @click.option(
+    "--velocities",
+    type=click.IntRange(2, 1000),
+    default=None,
+    help="Target velocities per end time; the lateral offsets take the rest of --samples "
+    "(default: a square grid, sqrt(samples / 4) of each).",
+)
+@click.option(
+    "--end-times",
+    type=click.IntRange(2, 100),
+    default=None,
+    help="End times sampled over the horizon (default 4); --samples is shared among them.",
+)
+@click.option(
     "--workers",
     type=click.IntRange(0, 512),
     default=None,
@@ -239,6 +252,8 @@ def build(
     styles,
     horizon,
     samples,
+    velocities,
+    end_times,
     workers,
     executor,
     ray_address,
@@ -277,6 +292,8 @@ def build(
             styles=style_tuple,
             horizon_s=float(horizon),
             samples=samples,
+            velocities=velocities,
+            end_times=end_times,
             seed=seed,
             occlusion=not no_occlusion,
             recovery=recovery,

@@ -82,6 +82,19 @@ def test_other_settings_in_the_same_folder_are_refused(tmp_path, roads):
     build_dataset([str(roads[0])], out, FAST, workers=0)
     with pytest.raises(ValueError, match="other settings"):
         build_dataset([str(roads[0])], out, BuildConfig(samples=200, occlusion=False), workers=0)
+    finer = BuildConfig(samples=100, velocities=10, occlusion=False)
+    with pytest.raises(ValueError, match="other settings"):
+        build_dataset([str(roads[0])], out, finer, workers=0)
+
+
+def test_a_square_grid_build_records_no_grid_keys_and_bad_counts_are_refused():
+    assert "velocities" not in FAST.to_json() and "end_times" not in FAST.to_json()
+    finer = BuildConfig(samples=1680, velocities=30, end_times=7).to_json()
+    assert (finer["velocities"], finer["end_times"]) == (30, 7)
+    with pytest.raises(ValueError, match="velocities must be >= 2"):
+        BuildConfig(velocities=1)
+    with pytest.raises(ValueError, match="end_times must be >= 2"):
+        BuildConfig(end_times=1)
 
 
 def _cli(*args: str) -> list[str]:

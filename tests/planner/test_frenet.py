@@ -104,6 +104,20 @@ def test_sample_count_follows_samples_option(straight_road):
     assert 80 <= small.n_candidates <= 200 and 700 <= large.n_candidates <= 1000
 
 
+def test_velocities_set_the_speed_grid_and_the_lateral_offsets_take_the_rest(straight_road):
+    assert PlannerConfig(samples=400).grid_sizes() == (4, 10, 10)
+    assert PlannerConfig(samples=960, velocities=30).grid_sizes() == (4, 30, 8)
+    assert PlannerConfig(samples=1680, velocities=30, n_end_times=7).grid_sizes() == (7, 30, 8)
+    ep = load_episodes(straight_road())[0][0]
+    planner = FrenetStylePlanner(ep, PlannerConfig(samples=960, velocities=30, occlusion=False))
+    matrix = planner._sampling_matrix(
+        np.array([0.0, ep.initial.v, 0.0]), np.zeros(3), ep.initial, 14.0
+    )
+    # 30 target velocities (+ the current one), 8 lateral offsets (+ the current offset 0)
+    assert len(np.unique(matrix[:, 5])) == 31 and len(np.unique(matrix[:, 10])) == 9
+    assert 900 <= planner.plan(ep.initial).n_candidates <= 1200
+
+
 def test_the_frame_reaches_behind_the_rear_axle_where_the_route_starts_at_the_ego():
     """The route of DEU_IV21-2_1_T-1 starts 0.5 m behind the ego; frenetix projects the rear
     axle, 1.42 m behind the centre, so the planner's frame must reach further back."""

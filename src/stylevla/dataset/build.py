@@ -111,6 +111,10 @@ class BuildConfig:
     styles: tuple[str, ...] = STYLES
     horizon_s: float = 3.0
     samples: int = 400
+    #: target velocities per end time (``PlannerConfig.velocities``; None: the square grid)
+    velocities: int | None = None
+    #: end times sampled over the horizon (``PlannerConfig.n_end_times``; None: its 4)
+    end_times: int | None = None
     seed: int = 0
     occlusion: bool = True
     #: Recovery rollouts per planning problem (``planner.recovery``): K more rollouts of every
@@ -125,6 +129,10 @@ class BuildConfig:
     recovery_view: str = "bev"
 
     def __post_init__(self) -> None:
+        if self.velocities is not None and self.velocities < 2:
+            raise ValueError(f"velocities must be >= 2 per end time, got {self.velocities}")
+        if self.end_times is not None and self.end_times < 2:
+            raise ValueError(f"end_times must be >= 2, got {self.end_times}")
         if self.recovery < 0:
             raise ValueError(f"recovery must be >= 0 rollouts, got {self.recovery}")
         if isinstance(self.recovery_drivers, str):
@@ -138,6 +146,9 @@ class BuildConfig:
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["styles"] = list(self.styles)
+        for key in ("velocities", "end_times"):  # unset: the manifest is the same as before
+            if d[key] is None:
+                del d[key]
         if not self.recovery:  # the manifest of a build without them is the same as before
             del d["recovery"]
         if self.recovery_drivers:
@@ -425,7 +436,11 @@ def run_scenario(
             if ep.ego_record_ids
         }
         planner_config = PlannerConfig(
-            horizon_s=config.horizon_s, samples=config.samples, occlusion=config.occlusion
+            horizon_s=config.horizon_s,
+            samples=config.samples,
+            velocities=config.velocities,
+            occlusion=config.occlusion,
+            **({} if config.end_times is None else {"n_end_times": config.end_times}),
         )
         rows: list[dict] = []
         for episode in episodes:

@@ -83,6 +83,11 @@ class PlannerConfig:
     horizon_s: float = 3.0
     samples: int = 400
     n_end_times: int = 4
+    #: target velocities per end time (the paper's n); None: a square grid, √(samples / end
+    #: times) velocities and as many lateral offsets. Set, the lateral offsets (the paper's m)
+    #: take the rest of ``samples``: a finer speed grid lets styles whose weights differ little
+    #: choose different speeds (docs/dataset.md, "A finer speed grid").
+    velocities: int | None = None
     t_min: float = 1.1
     d_max: float = 3.0
     low_velocity_threshold: float = 2.0
@@ -98,6 +103,8 @@ class PlannerConfig:
     def grid_sizes(self) -> tuple[int, int, int]:
         """(end times, velocities, lateral offsets) giving about ``samples`` candidates."""
         per_time = max(1.0, self.samples / self.n_end_times)
+        if self.velocities is not None:
+            return self.n_end_times, self.velocities, max(2, round(per_time / self.velocities))
         n = max(2, round(math.sqrt(per_time)))
         return self.n_end_times, n, n
 
