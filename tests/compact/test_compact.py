@@ -4,23 +4,27 @@ reloading, the harness in-process and over HTTP, unseen commands, and the ablati
 from __future__ import annotations
 
 import json
+import math
 import shutil
 
 import numpy as np
 import pytest
 import torch
 
+from stylevla.compact.data import load_split
 from stylevla.compact.prompt_inputs import BASE_STATE_DIM, LEAD_FEATURES, STATE_VECTOR_DIM
 from stylevla.compact.runner import CompactRunner
-from stylevla.compact.train import load_compact_config, load_model, save_model
+from stylevla.compact.train import epoch_pool, load_compact_config, load_model, save_model
 from stylevla.eval.evaluate import evaluate_run
 from stylevla.eval.parse import parse_answer
 from stylevla.eval.run import load_predictions, run_predictions
 from stylevla.eval.runners import make_runner
 from stylevla.eval.samples import load_samples
 from stylevla.experiments.runs import main_train
+from stylevla.export.llava import export_dataset
 from stylevla.train.figures import read_log
 
+from ..export.conftest import build_export_data
 from ..serving import LocalServer
 from .conftest import compact_overrides
 
@@ -145,6 +149,39 @@ def test_a_multi_modal_run_trains_its_mode_head_and_answers_one_mode(compact_exp
         main_train(CONFIG, compact_overrides(compact_export, tmp_path / "bad", modes=2,
                                               style_heads="true"))  # fmt: skip
     assert not (tmp_path / "bad" / "final").exists()
+
+
+def test_brake_repeat_draws_the_hard_braking_answers_more_often():
+    target = torch.zeros(5, 6, 5)
+    target[1, 3, 3] = -2.5  # brakes at 2.5 m/s² at one step
+    target[3, :, 3] = -1.5  # brakes, but gently
+    assert epoch_pool(target, 1, 2.0).tolist() == [0, 1, 2, 3, 4]
+    assert sorted(epoch_pool(target, 3, 2.0).tolist()) == [0, 1, 1, 1, 2, 3, 4]
+    assert sorted(epoch_pool(target, 2, 1.0).tolist()) == [0, 1, 1, 2, 3, 3, 4]
+
+
+def test_a_brake_repeat_run_draws_the_braking_samples_more_often(tmp_path):
+    data = build_export_data(tmp_path / "data", n_scenarios=4, accel_offset=2.1)
+    export = tmp_path / "export"
+    export_dataset(data.data_dir, export, view="bev", horizon=3.0, ratios=(0.6, 0.2, 0.2))
+    targets = torch.as_tensor(load_split(export, "train", 32).targets)
+    hard = int((targets[:, :, 3].amin(dim=1) < -2.0).sum())
+    assert 0 < hard < len(targets)  # Sporty and Safety brake harder than 2 m/s²
+    runs = {
+        repeat: main_train(
+            CONFIG,
+            compact_overrides(
+                export, tmp_path / f"r{repeat}", brake_repeat=repeat, epochs=1, max_steps=-1
+            ),
+        )
+        for repeat in (1, 4)
+    }
+    steps = {r: read_log(out / "train_log.jsonl")[-1]["step"] for r, out in runs.items()}
+    assert steps == {1: math.ceil(len(targets) / 8), 4: math.ceil((len(targets) + 3 * hard) / 8)}
+    meta = json.loads((runs[4] / "run_meta.json").read_text())
+    assert (meta["train_samples"], meta["epoch_draws"]) == (len(targets), len(targets) + 3 * hard)
+    with pytest.raises(ValueError, match="brake_repeat"):
+        main_train(CONFIG, compact_overrides(export, tmp_path / "bad", brake_repeat=0))
 
 
 def test_unknown_style_word_still_gives_a_valid_trajectory(compact_run, compact_export):

@@ -48,12 +48,15 @@ def build_export_data(
     steps: int = 2,
     horizon_s: float = 5.0,
     maps: int | None = None,
+    accel_offset: float = 0.0,
 ) -> ExportData:
     """``n_scenarios`` scenarios × 5 styles × ``steps`` steps, with non-round kinematics (so
     rounding matters), several agents, some instances not kept or unfiltered, some without a
     BEV or FPV render and one BEV path pointing at a missing file. Each scenario is a map of
     its own, or with ``maps`` the (CommonRoad) scenarios share that many maps
-    (``ZAM_Export-{k % maps}``)."""
+    (``ZAM_Export-{k % maps}``). ``accel_offset`` is subtracted from every future's constant
+    acceleration (0.21 - 0.05 per style index): 2.1 makes Sporty and Safety brake harder than
+    2 m/s², the other three not."""
     store = DatasetStore(data_dir)
     data = ExportData(data_dir)
     index = 0
@@ -67,7 +70,7 @@ def build_export_data(
                     scenario_id=sid,
                     step=step,
                     v=6.0 + 0.3711 * index,
-                    a=0.2137 - 0.05 * si,
+                    a=0.2137 - 0.05 * si - accel_offset,
                     horizon_s=horizon_s,
                     conformance=90.0,
                     kept=(k + si + step) % 4 != 0,

@@ -20,6 +20,9 @@ Design:
   flipped, every y and heading of the inputs and targets negated — a valid scene and answer
   with the other side of the road), so the CNN learns road geometry from twice the layouts;
   drawn from the checkpointed torch RNG, so resume and ablation order are unchanged;
+- ``brake_repeat``: the samples whose answer brakes harder than ``brake_decel`` are drawn that
+  many times per epoch (``epoch_pool``; the epoch is longer by the repeats, its order still
+  seeded by (seed, e)), so the rare hard braking weighs more without a loss of its own;
 - ``time_limit_min`` stops a run at a wall-clock budget and still writes ``final/`` (the
   issue's "trained on this CPU in ≤ 15 minutes" is a setting, not a hope);
 - style heads (``style_heads``, ``model.CompactVLA``): the hybrid loss is taken over every
@@ -128,6 +131,11 @@ class CompactConfig:
     max_grad_norm: float = 1.0
     gate_weight: float = 1.0  #: weight of the cruise gate's cross-entropy
     mirror_prob: float = 0.0  #: probability of mirroring a training sample left to right
+    #: draw the samples whose answer brakes harder than ``brake_decel`` (m/s², its lowest
+    #: acceleration) this many times per epoch: the planner's hard braking behind a slower
+    #: car is rare in the data and is what closed-loop collisions lack (docs/closed_loop.md)
+    brake_repeat: int = 1
+    brake_decel: float = 2.0
     #: the residual normaliser's statistics per (step, component), or per component pooled
     #: over the steps (errors then weigh the same in metres at every step)
     normalize_per_step: bool = True
@@ -154,6 +162,11 @@ class CompactConfig:
             raise ValueError("either epochs or max_steps must be > 0")
         if not 0.0 <= self.mirror_prob <= 1.0:
             raise ValueError(f"mirror_prob must be in [0, 1], got {self.mirror_prob}")
+        if self.brake_repeat < 1 or self.brake_decel <= 0:
+            raise ValueError(
+                f"brake_repeat must be >= 1 and brake_decel > 0, got {self.brake_repeat}, "
+                f"{self.brake_decel}"
+            )
         if not 0.0 <= self.style_other_share <= 1.0:
             raise ValueError(f"style_other_share must be in [0, 1], got {self.style_other_share}")
         if self.style_targets not in ("all", "own"):
@@ -198,6 +211,16 @@ def load_compact_config(path: str | os.PathLike[str] | None, overrides=()) -> Co
 # --------------------------------------------------------------------------- tensors
 def _no_tensor() -> torch.Tensor:
     return torch.empty(0)
+
+
+def epoch_pool(target: torch.Tensor, repeat: int, decel: float) -> np.ndarray:
+    """Indices one epoch draws from: every sample once, those whose answer's lowest
+    acceleration is below ``-decel`` (``target`` (N, T, 5) physical states) ``repeat`` times."""
+    n = len(target)
+    if repeat <= 1:
+        return np.arange(n)
+    hard = np.flatnonzero((target[:, :, 3].amin(dim=1) < -decel).numpy())  # [x, y, v, a, θ]
+    return np.concatenate([np.arange(n), np.repeat(hard, repeat - 1)])
 
 
 @dataclass
@@ -606,7 +629,8 @@ def train_compact(
     if loss_fn.uncertainty is not None:
         groups.append({"params": [loss_fn.uncertainty.w_reg], "lr": cfg.w_lr, "weight_decay": 0.0})
     opt = torch.optim.AdamW(groups, weight_decay=cfg.weight_decay)
-    n = len(train_split)
+    pool = epoch_pool(data.target, cfg.brake_repeat, cfg.brake_decel)
+    n = len(pool)
     per_epoch = max(1, math.ceil(n / cfg.batch_size))
     total = cfg.max_steps if cfg.max_steps > 0 else max(1, math.ceil(cfg.epochs * per_epoch))
     warmup = int(round(cfg.warmup_ratio * total))
@@ -644,7 +668,7 @@ def train_compact(
     with log_path.open("a", encoding="utf-8") as log:
         while step < total:
             epoch, k = divmod(step, per_epoch)
-            perm = np.random.default_rng([cfg.seed, epoch]).permutation(n)
+            perm = pool[np.random.default_rng([cfg.seed, epoch]).permutation(n)]
             idx = torch.from_numpy(perm[k * cfg.batch_size : (k + 1) * cfg.batch_size])
             batch = data.take(idx)
             if cfg.mirror_prob > 0:
@@ -733,7 +757,8 @@ def train_compact(
             "steps": step,
             "planned_steps": total,
             "stopped_early": stopped_early,
-            "train_samples": n,
+            "train_samples": len(train_split),
+            "epoch_draws": n,  # train_samples + the hard-braking repeats (brake_repeat)
             "seconds_this_session": round(time.monotonic() - started, 1),
             "variant": cfg.variant,
             "torch_threads": torch.get_num_threads(),
