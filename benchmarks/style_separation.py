@@ -14,8 +14,8 @@ Three measurements (issue 15, item 1), each printed as a plain table:
   which both styles choose the same trajectory (``style_gap`` < tol), from the built dataset.
 - ``latacc DATA_DIR``: per style, the distribution of |v·Δψ/Δt| (≈ |v²κ|) of the futures at their
   2 Hz states: median, 95th percentile, maximum, share above 4 and 6 m/s².
-- ``rollout FILES... [--a-lat-max A]``: plan the files closed-loop without writing a dataset
-  (e.g. before/after the lateral-acceleration limit: ``--a-lat-max 1e9`` is none) and print
+- ``rollout FILES... [--a-lat-max A] [--samples S --velocities N --end-times M]``: plan the
+  files closed-loop without writing a dataset (the grid as ``build``'s options; e.g. before/after the lateral-acceleration limit: ``--a-lat-max 1e9`` is none) and print
   Table II over all states, the ambiguous share, |v²κ| per style and same-choice per pair.
 
 Run with the worktree's sources first on the path, e.g.
@@ -29,6 +29,7 @@ import itertools
 import re
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -166,13 +167,12 @@ def latacc(data_dir: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------- rollout
-def _rollout_one(args: tuple[str, float, int]) -> tuple[str, str | None, list[tuple]]:
+def _rollout_one(args: tuple[str, Any]) -> tuple[str, str | None, list[tuple]]:
     from stylevla.dataset.rows import rollout_rows
-    from stylevla.planner.frenet import PlannerConfig, VehicleParams, peak_lateral_acceleration
+    from stylevla.planner.frenet import peak_lateral_acceleration
     from stylevla.scenarios.load import ScenarioError, load_episodes
 
-    path, a_lat, samples = args
-    config = PlannerConfig(samples=samples, vehicle=VehicleParams(a_lat_max=a_lat))
+    path, config = args
     try:
         episodes, _ = load_episodes(Path(path))
         out = []
@@ -192,20 +192,36 @@ def _rollout_one(args: tuple[str, float, int]) -> tuple[str, str | None, list[tu
         return path, str(exc).splitlines()[0][:100], []
 
 
-def rollout(files: list[Path], a_lat: float, workers: int, samples: int) -> None:
+def rollout(
+    files: list[Path],
+    a_lat: float,
+    workers: int,
+    samples: int,
+    velocities: int | None = None,
+    end_times: int = 4,
+) -> None:
     """Plan FILES closed-loop (first planning problem each) without writing a dataset and print
     Table II (all states), per-pair same-choice shares (all and unambiguous states), ambiguous
-    share and |v²κ| per style; ``samples`` is the planner's candidate count per step."""
+    share and |v²κ| per style; ``samples``, ``velocities`` and ``end_times`` are the planner's
+    sampling grid (``build --samples --velocities --end-times``)."""
     import multiprocessing as mp
 
     from stylevla.dataset.ambiguity import is_ambiguous
+    from stylevla.planner.frenet import PlannerConfig, VehicleParams
 
+    config = PlannerConfig(
+        samples=samples,
+        velocities=velocities,
+        n_end_times=end_times,
+        vehicle=VehicleParams(a_lat_max=a_lat),
+    )
     with mp.Pool(workers) as pool:
-        results = pool.map(_rollout_one, [(str(f), a_lat, samples) for f in files], chunksize=1)
+        results = pool.map(_rollout_one, [(str(f), config) for f in files], chunksize=1)
     rows = [r for _, err, rs in results if err is None for r in rs]
     failed = [(Path(p).name, err) for p, err, _ in results if err is not None]
     print(
-        f"a_lat_max = {a_lat:g} m/s², {samples} samples: {len(rows)} states from "
+        f"a_lat_max = {a_lat:g} m/s², grid {'x'.join(map(str, config.grid_sizes()))}: "
+        f"{len(rows)} states from "
         f"{len(files) - len(failed)} files"
     )
     for name, err in failed:
@@ -261,13 +277,15 @@ def main() -> None:
     ro.add_argument("--a-lat-max", type=float, default=4.0)
     ro.add_argument("--workers", type=int, default=2)
     ro.add_argument("--samples", type=int, default=400, help="planner candidates per step")
+    ro.add_argument("--velocities", type=int, default=None, help="target velocities per end time")
+    ro.add_argument("--end-times", type=int, default=4, help="end times per step")
     args = parser.parse_args()
     if args.cmd == "costs":
         files = [p for a in args.files for p in (sorted(a.glob("*.xml")) if a.is_dir() else [a])]
         cost_scales(files, args.max_steps)
     elif args.cmd == "rollout":
         files = [p for a in args.files for p in (sorted(a.glob("*.xml")) if a.is_dir() else [a])]
-        rollout(files, args.a_lat_max, args.workers, args.samples)
+        rollout(files, args.a_lat_max, args.workers, args.samples, args.velocities, args.end_times)
     elif args.cmd == "families":
         families(args.data_dir, args.tol)
     else:

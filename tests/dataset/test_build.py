@@ -97,6 +97,11 @@ def test_a_square_grid_build_records_no_grid_keys_and_bad_counts_are_refused():
         BuildConfig(end_times=1)
 
 
+def test_the_build_plans_with_its_sampling_grid():
+    grid = BuildConfig(samples=1680, velocities=30, end_times=7).planner_config().grid_sizes()
+    assert grid == (7, 30, 8) and FAST.planner_config().grid_sizes() == (4, 5, 5)
+
+
 def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "stylevla", "build", *args]
 

@@ -32,7 +32,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from stylevla.dataset.pool import (
     NO_LIMITS,
@@ -43,6 +43,9 @@ from stylevla.dataset.pool import (
     run_supervised,
 )
 from stylevla.styles import STYLES
+
+if TYPE_CHECKING:
+    from stylevla.planner.frenet import PlannerConfig
 
 SYNTHETIC_PREFIX = "synthetic:"
 BUNDLED = "bundled"
@@ -129,10 +132,7 @@ class BuildConfig:
     recovery_view: str = "bev"
 
     def __post_init__(self) -> None:
-        if self.velocities is not None and self.velocities < 2:
-            raise ValueError(f"velocities must be >= 2 per end time, got {self.velocities}")
-        if self.end_times is not None and self.end_times < 2:
-            raise ValueError(f"end_times must be >= 2, got {self.end_times}")
+        self.planner_config()  # a bad sampling grid fails here, not in every worker
         if self.recovery < 0:
             raise ValueError(f"recovery must be >= 0 rollouts, got {self.recovery}")
         if isinstance(self.recovery_drivers, str):
@@ -142,6 +142,18 @@ class BuildConfig:
                 f"{len(self.recovery_drivers)} recovery drivers need at least as many recovery "
                 f"rollouts (--recovery K, K >= {len(self.recovery_drivers)}), got {self.recovery}"
             )
+
+    def planner_config(self) -> PlannerConfig:
+        """The ``planner.frenet.PlannerConfig`` every rollout of this build plans with."""
+        from stylevla.planner.frenet import PlannerConfig
+
+        return PlannerConfig(
+            horizon_s=self.horizon_s,
+            samples=self.samples,
+            velocities=self.velocities,
+            n_end_times=PlannerConfig.n_end_times if self.end_times is None else self.end_times,
+            occlusion=self.occlusion,
+        )
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -415,7 +427,6 @@ def run_scenario(
     interventions (``drive.dagger.ModelDriver.summary``)."""
     from stylevla.dataset.rows import rollout_rows
     from stylevla.dataset.store import DatasetStore
-    from stylevla.planner.frenet import PlannerConfig
     from stylevla.planner.recovery import recovery_seed
     from stylevla.scenarios.load import ScenarioError, load_episodes
 
@@ -435,13 +446,7 @@ def run_scenario(
             for ep in episodes
             if ep.ego_record_ids
         }
-        planner_config = PlannerConfig(
-            horizon_s=config.horizon_s,
-            samples=config.samples,
-            velocities=config.velocities,
-            occlusion=config.occlusion,
-            **({} if config.end_times is None else {"n_end_times": config.end_times}),
-        )
+        planner_config = config.planner_config()
         rows: list[dict] = []
         for episode in episodes:
             for k in range(config.recovery + 1):  # k = 0: the clean rollout

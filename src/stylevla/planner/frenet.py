@@ -96,6 +96,12 @@ class PlannerConfig:
     road_boundary: bool = True
     vehicle: VehicleParams = field(default_factory=VehicleParams)
 
+    def __post_init__(self) -> None:
+        if self.velocities is not None and self.velocities < 2:
+            raise ValueError(f"velocities must be >= 2 per end time, got {self.velocities}")
+        if self.n_end_times < 2:
+            raise ValueError(f"n_end_times must be >= 2, got {self.n_end_times}")
+
     @property
     def n_steps(self) -> int:
         return round(self.horizon_s / STEP_DT)
