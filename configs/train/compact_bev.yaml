@@ -16,6 +16,7 @@ style_other_share: 1.0    # style heads: share of the other styles' futures per 
 lead_features: false      # the nearest agent in the corridor ahead as 6 more inputs (closed loop: no gain)
 modes: 1                  # K answers, the most likely one given, trained winner-takes-all (closed loop: no gain)
 brake_repeat: 1           # draw answers braking harder than brake_decel this often per epoch (closed loop: no gain)
+route_features: false     # read the Route Ahead section (target speed, route): needs `export --route`
 brake_decel: 2.0
 lr: 2.0e-3
 w_lr: 1.0e-2

@@ -11,6 +11,7 @@ style_heads: false        # one decoder head per style, the command picks the he
 style_targets: all        # style heads: each state trains every style's head (all) or its own (own)
 style_other_share: 1.0    # style heads: share of the other styles' futures per step (0.1-0.25: more accurate)
 modes: 1                  # K answers, the most likely one given, trained winner-takes-all (BEV closed loop: no gain)
+route_features: false     # read the Route Ahead section (target speed, route): needs `export --route`
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import sys
@@ -122,6 +123,19 @@ def _progress(title: str, fields: str):
         TimeRemainingColumn(),
         console=console,
     )
+
+
+@contextlib.contextmanager
+def _route_progress():
+    """A progress bar for ``export --route``'s reloading of the source files; yields the
+    ``on_route_progress(i, n)`` callback."""
+    with _progress("route", "scenarios") as bar:
+        task = bar.add_task("route", total=None)
+
+        def update(i: int, n: int) -> None:
+            bar.update(task, completed=i, total=n)
+
+        yield update
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -646,6 +660,20 @@ def review(data_dir: Path, scenario_id: str) -> None:
     default=None,
     help="ADE in metres below which two styles' futures count as the same (default 0.3).",
 )
+@click.option(
+    "--route",
+    is_flag=True,
+    help="Add a Route Ahead section to every prompt (beyond the paper): the planner's target "
+    "speed and where its route goes 10, 20 and 40 m ahead, computed from the files the "
+    "dataset was built from (instances whose file is gone or changed are left out, counted).",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Processes that load the source files again for --route.",
+)
 def export(
     data_dir: Path,
     out: Path,
@@ -662,11 +690,13 @@ def export(
     recovery,
     recovery_filter,
     ambiguity_tol,
+    route,
+    workers,
 ) -> None:
     """Export instruction data (LLaVA JSON, HF datasets Parquet, LLaMA-Factory/ms-swift layout)."""
     from stylevla.dataset.ambiguity import AMBIGUITY_ADE_M
     from stylevla.export.llava import export_dataset
-    from stylevla.export.prompts import DEFAULT_TEMPLATE, load_template
+    from stylevla.export.prompts import DEFAULT_TEMPLATE, load_template, with_route_section
     from stylevla.export.splits import SPLITS
     from stylevla.render.review import load_rejects
 
@@ -679,25 +709,34 @@ def export(
             "expected three non-negative shares summing to 1, e.g. 0.8,0.1,0.1",
             param_hint="--ratios",
         ) from None
+    template = load_template(template_path) if template_path else DEFAULT_TEMPLATE
+    if route:
+        template = with_route_section(template)
+    progress = _route_progress() if route else contextlib.nullcontext(None)
     try:
-        summary = export_dataset(
-            data_dir,
-            out,
-            view=view,
-            horizon=float(horizon),
-            ratios=parts,
-            seed=seed,
-            include_all=include_all,
-            rejects=load_rejects(data_dir),
-            template=load_template(template_path) if template_path else DEFAULT_TEMPLATE,
-            held_out_eval=held_out_commands,
-            split_by=split_by,
-            drop_ambiguous={"drop-train": ("train",), "keep": (), "drop-all": SPLITS}[ambiguous],
-            counterfactual=counterfactual,
-            recovery=recovery,
-            recovery_unfiltered=recovery_filter == "all",
-            ambiguity_tol=AMBIGUITY_ADE_M if ambiguity_tol is None else ambiguity_tol,
-        )
+        with progress as on_route_progress:
+            summary = export_dataset(
+                data_dir,
+                out,
+                view=view,
+                horizon=float(horizon),
+                ratios=parts,
+                seed=seed,
+                include_all=include_all,
+                rejects=load_rejects(data_dir),
+                template=template,
+                held_out_eval=held_out_commands,
+                split_by=split_by,
+                drop_ambiguous={"drop-train": ("train",), "keep": (), "drop-all": SPLITS}[
+                    ambiguous
+                ],
+                counterfactual=counterfactual,
+                recovery=recovery,
+                recovery_unfiltered=recovery_filter == "all",
+                ambiguity_tol=AMBIGUITY_ADE_M if ambiguity_tol is None else ambiguity_tol,
+                route_workers=workers,
+                on_route_progress=on_route_progress,
+            )
     except ValueError as exc:
         _fail(exc)
     from rich.table import Table
@@ -709,6 +748,14 @@ def export(
         f"exported {c['exported']} of {c['instances']} instances ({c['not_kept']} not kept by the filter, "
         f"{c['rejected']} rejected in review, {c['no_image']} without a {view} frame) to {out}"
     )
+    if summary["settings"].get("route"):
+        failed = summary.get("route_failures") or {}
+        console.print(
+            f"route section: {c['no_route']} instances left out, their scenario's file no longer "
+            f"loads ({len(failed)} scenarios; reasons in export_meta.json: route_failures)"
+            if c["no_route"]
+            else "route section: every exported instance has its route"
+        )
     amb = c["ambiguous"]
     console.print(
         f"ambiguous samples dropped: {amb['train']} train, {amb['val']} val, {amb['test']} test; "

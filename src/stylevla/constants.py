@@ -24,3 +24,8 @@ FUTURE_DT = 0.5
 #: renderers and the synthetic generator's placement all use it.
 EGO_LENGTH = 4.508
 EGO_WIDTH = 1.61
+
+#: Arc lengths ahead of the ego's route point at which the prompt's route section gives the route
+#: (m; ``scenarios.route_ahead``, ``export.prompts.ROUTE_TEMPLATE``): the next junction's turn at
+#: urban speeds (10, 20 m) and the road's course at motorway speeds (40 m).
+ROUTE_AHEAD_M: tuple[float, ...] = (10.0, 20.0, 40.0)

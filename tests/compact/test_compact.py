@@ -3,6 +3,7 @@ reloading, the harness in-process and over HTTP, unseen commands, and the ablati
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -11,9 +12,15 @@ import numpy as np
 import pytest
 import torch
 
-from stylevla.compact.data import load_split
-from stylevla.compact.prompt_inputs import BASE_STATE_DIM, LEAD_FEATURES, STATE_VECTOR_DIM
+from stylevla.compact.data import encode_inputs, load_image, load_split
+from stylevla.compact.prompt_inputs import (
+    BASE_STATE_DIM,
+    LEAD_FEATURES,
+    LEAD_STATE_DIM,
+    ROUTE_FEATURES,
+)
 from stylevla.compact.runner import CompactRunner
+from stylevla.compact.text import TEXT_DIM
 from stylevla.compact.train import epoch_pool, load_compact_config, load_model, save_model
 from stylevla.eval.evaluate import evaluate_run
 from stylevla.eval.parse import parse_answer
@@ -24,6 +31,7 @@ from stylevla.experiments.runs import main_train
 from stylevla.export.llava import export_dataset
 from stylevla.train.figures import read_log
 
+from ..dataset.conftest import build_route_data
 from ..export.conftest import build_export_data
 from ..serving import LocalServer
 from .conftest import compact_overrides
@@ -117,6 +125,51 @@ def test_the_fpv_config_trains_on_fpv_frames_and_answers_valid_trajectories(
         assert parsed.ok and parsed.states.shape == (6, 5) and np.isfinite(parsed.states).all()
 
 
+def test_route_features_train_a_model_that_reads_the_route_section(tmp_path):
+    """A real build of two corpus files, exported with the route section: the model trained
+    with ``route_features`` reads the section's numbers (its answer moves with them), and a plain
+    export is refused by name before anything is trained."""
+    from stylevla.export.prompts import ROUTE_TEMPLATE, with_command
+
+    data_dir, _ = build_route_data(tmp_path)
+    export = tmp_path / "export"
+    export_dataset(
+        data_dir, export, include_all=True, template=ROUTE_TEMPLATE, ratios=(0.6, 0.2, 0.2)
+    )
+    out = main_train(
+        CONFIG,
+        compact_overrides(export, tmp_path / "route", route_features="true", max_steps=10),
+    )
+    saved = json.loads((out / "final" / "model_config.json").read_text())
+    assert saved["route_features"] is True
+    runner = CompactRunner(out)
+    assert runner.model.state_mean.shape == (BASE_STATE_DIM + ROUTE_FEATURES,)
+    sample = load_samples(export, "train")[0]
+    assert parse_answer(runner.predict(sample), 3.0).ok
+    speed = sample.prompt.split("Target speed ")[1].split(" m/s")[0]
+    slower = with_command(sample.prompt, f"Target speed {speed} m/s", "Target speed 1.00 m/s")
+    frame = load_image(sample.image_path, 32, None)
+    batch = encode_inputs([sample.prompt, slower], [frame, frame], runner.template)
+    assert batch.states[:, LEAD_STATE_DIM + 1].tolist() == [float(speed), 1.0]
+    with torch.no_grad():
+        out = runner.model.eval()(
+            torch.from_numpy(batch.images), torch.zeros(2, TEXT_DIM), torch.from_numpy(batch.states)
+        )
+    assert not torch.allclose(out[0], out[1])  # the target speed moves the answer
+    # a prompt without the section is refused by name, not answered from a zero block
+    plain_prompt = (
+        sample.prompt.split("\n\nRoute Ahead:")[0]
+        + "\n\nStyle Command:"
+        + (sample.prompt.split("\n\nStyle Command:")[1])
+    )
+    with pytest.raises(ValueError, match="Route Ahead"):
+        runner.predict(dataclasses.replace(sample, prompt=plain_prompt))
+    plain = tmp_path / "plain"
+    export_dataset(data_dir, plain, include_all=True, ratios=(0.6, 0.2, 0.2))
+    with pytest.raises(ValueError, match="--route"):
+        main_train(CONFIG, compact_overrides(plain, tmp_path / "no", route_features="true"))
+
+
 def test_lead_features_train_a_model_that_reads_the_lead_block(compact_export, tmp_path):
     out = main_train(
         CONFIG,
@@ -125,7 +178,7 @@ def test_lead_features_train_a_model_that_reads_the_lead_block(compact_export, t
         ),
     )
     saved = json.loads((out / "final" / "model_config.json").read_text())
-    assert saved["state_dim"] == STATE_VECTOR_DIM
+    assert saved["state_dim"] == LEAD_STATE_DIM
     runner = CompactRunner(out)
     assert runner.model.state_std[BASE_STATE_DIM:].shape == (LEAD_FEATURES,)
     for s in load_samples(compact_export, "test"):

@@ -19,7 +19,12 @@ from stylevla.compact.model import (
     kinematic_rollout,
     motion_prior,
 )
-from stylevla.compact.prompt_inputs import BASE_STATE_DIM, STATE_VECTOR_DIM
+from stylevla.compact.prompt_inputs import (
+    BASE_STATE_DIM,
+    LEAD_STATE_DIM,
+    ROUTE_FEATURES,
+    STATE_VECTOR_DIM,
+)
 from stylevla.compact.text import TEXT_DIM
 
 
@@ -231,9 +236,9 @@ def test_a_model_reads_the_lead_block_only_when_its_state_dim_has_it():
     image = torch.zeros(2, 3, 32, 32)
     text = torch.zeros(2, TEXT_DIM)
     state = torch.zeros(2, STATE_VECTOR_DIM)
-    state[1, BASE_STATE_DIM:] = torch.tensor([1.0, 8.0, 2.0, 6.0, 0.75, 2.25])  # a lead closing
+    state[1, BASE_STATE_DIM:LEAD_STATE_DIM] = torch.tensor([1.0, 8.0, 2.0, 6.0, 0.75, 2.25])
     small = {"image_size": 32, "channels": (8, 8, 8, 8)}
-    for dim, differs in ((BASE_STATE_DIM, False), (STATE_VECTOR_DIM, True)):
+    for dim, differs in ((BASE_STATE_DIM, False), (LEAD_STATE_DIM, True)):
         model = CompactVLA(CompactModelConfig(state_dim=dim, **small)).eval()
         model.set_state_stats(torch.zeros(STATE_VECTOR_DIM), torch.ones(STATE_VECTOR_DIM))
         assert model.state_mean.shape == (dim,)
@@ -242,6 +247,30 @@ def test_a_model_reads_the_lead_block_only_when_its_state_dim_has_it():
         assert (not torch.allclose(out[0], out[1])) == differs
     with pytest.raises(ValueError, match="state_dim"):
         CompactModelConfig(state_dim=183)
+
+
+def test_a_model_reads_the_route_block_only_with_route_features():
+    torch.manual_seed(0)
+    image = torch.zeros(2, 3, 32, 32)
+    text = torch.zeros(2, TEXT_DIM)
+    state = torch.zeros(2, STATE_VECTOR_DIM)
+    state[1, LEAD_STATE_DIM:] = torch.tensor([1.0, 8.3, 10.0, 2.0, 19.0, 6.0, 35.0, 15.0])
+    mean = torch.arange(STATE_VECTOR_DIM, dtype=torch.float32)
+    small = {"image_size": 32, "channels": (8, 8, 8, 8)}
+    for route, differs in ((False, False), (True, True)):
+        cfg = CompactModelConfig(route_features=route, **small)
+        model = CompactVLA(cfg).eval()
+        model.set_state_stats(mean, torch.ones(STATE_VECTOR_DIM))
+        assert model.state_mean.shape == (cfg.state_inputs,)
+        # the statistics of the blocks it reads, the lead block's skipped
+        assert model.state_mean[-1] == (STATE_VECTOR_DIM - 1 if route else BASE_STATE_DIM - 1)
+        model.set_state_stats(torch.zeros(STATE_VECTOR_DIM), torch.ones(STATE_VECTOR_DIM))
+        with torch.no_grad():
+            out = model(image, text, state)
+        assert (not torch.allclose(out[0], out[1])) == differs
+    assert CompactModelConfig(route_features=True, state_dim=LEAD_STATE_DIM).state_inputs == (
+        LEAD_STATE_DIM + ROUTE_FEATURES
+    )
 
 
 def _two_mode_model() -> CompactVLA:

@@ -10,6 +10,7 @@ import pytest
 from stylevla.compact.pretrained import (
     MODEL_CARD_NAME,
     PRETRAINED_BEV_SPEC,
+    PRETRAINED_ROUTE_SPEC,
     PRETRAINED_SPEC,
     pretrained_dir,
     resolve_model_path,
@@ -38,6 +39,32 @@ def test_the_bev_model_ships_beside_it_and_each_knows_its_view():
     assert load_model_view(bev) == "bev" and load_model_view(pretrained_dir()) == "fpv"
     assert "compact_bev.yaml" in (bev / MODEL_CARD_NAME).read_text()
     assert sum(p.stat().st_size for p in bev.iterdir()) < 20 * 2**20
+
+
+def test_the_route_model_ships_and_answers_only_prompts_with_the_route(tmp_path):
+    """``compact:pretrained-route`` (FPV, trained on ``export --route`` prompts) answers a real
+    FPV export written with the section, and refuses the same prompts without it by name."""
+    from stylevla.compact.train import load_model_template, load_model_view
+    from stylevla.export.llava import export_dataset
+    from stylevla.export.prompts import ROUTE_TEMPLATE, has_route_section
+
+    from ..dataset.conftest import build_route_data
+
+    folder = resolve_model_path(PRETRAINED_ROUTE_SPEC)
+    assert folder == pretrained_dir(PRETRAINED_ROUTE_SPEC) != pretrained_dir()
+    assert load_model_view(folder) == "fpv" and has_route_section(load_model_template(folder))
+    card = (folder / MODEL_CARD_NAME).read_text()
+    assert "--route" in card and "held-out maps" in card
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 20 * 2**20
+    data_dir, _ = build_route_data(tmp_path, views=("fpv",))
+    routed, plain = tmp_path / "routed", tmp_path / "plain"
+    export_dataset(data_dir, routed, view="fpv", include_all=True, template=ROUTE_TEMPLATE)
+    export_dataset(data_dir, plain, view="fpv", include_all=True)
+    runner = make_runner(f"compact:{PRETRAINED_ROUTE_SPEC}", threads=1, export_dir=routed)
+    for sample in load_samples(routed, "test"):
+        assert parse_answer_strict(runner.predict(sample)).shape == (6, 5)
+    with pytest.raises(ValueError, match="Route Ahead"):
+        runner.predict(load_samples(plain, "test")[0])
 
 
 def test_other_compact_names_stay_paths(tmp_path):

@@ -16,7 +16,9 @@ from stylevla.compact.prompt_inputs import (
     LEAD_FEATURES,
     LEAD_MIN_GAP_M,
     LEAD_RANGE_M,
+    LEAD_STATE_DIM,
     MIRROR_SIGNS,
+    ROUTE_FEATURES,
     STATE_VECTOR_DIM,
     state_vector,
     state_vectors,
@@ -125,7 +127,7 @@ def test_mirror_signs_give_the_state_vector_of_the_mirrored_scene(row):
 
 
 def _lead(row) -> np.ndarray:
-    return state_vector(parse_prompt(bev_prompt(row, "Drive.")))[BASE_STATE_DIM:]
+    return state_vector(parse_prompt(bev_prompt(row, "Drive.")))[BASE_STATE_DIM:LEAD_STATE_DIM]
 
 
 def _agent(x: float, y: float, v: float, heading: float = 0.0, **kw) -> dict:
@@ -169,7 +171,7 @@ def test_no_lead_reads_as_nothing_closing(row):
     v0 = row["ego_history"][-1][3]
     want = [0.0, LEAD_RANGE_M, v0, 0.0, 0.0, 0.0]
     np.testing.assert_allclose(_lead(row), want, rtol=1e-6)  # the truck is in the next lane
-    fpv = state_vector(parse_prompt(fpv_prompt(row, "Drive.")))[BASE_STATE_DIM:]
+    fpv = state_vector(parse_prompt(fpv_prompt(row, "Drive.")))[BASE_STATE_DIM:LEAD_STATE_DIM]
     np.testing.assert_allclose(fpv, want, rtol=1e-6)  # FPV prompts list nobody
     row["agents"] = [_agent(12.0, 0.0, 20.0)]  # a faster lead: not closing
     lead = _lead(row)
@@ -178,3 +180,22 @@ def test_no_lead_reads_as_nothing_closing(row):
     lead = _lead(row)
     assert lead[1] == 0.0 and v0 / LEAD_MIN_GAP_M > LEAD_CLIP_INV_TTC
     assert lead[4] == LEAD_CLIP_INV_TTC and lead[5] == LEAD_CLIP_DECEL
+
+
+def test_the_route_block_reads_the_route_section_and_mirrors_its_y():
+    from stylevla.export.prompts import ROUTE_TEMPLATE
+
+    row = dict(
+        make_row(), route={"speed": 8.33, "points": [[9.9, 1.2], [19.0, 4.5], [30.0, 200.0]]}
+    )
+    vec = state_vector(parse_prompt(bev_prompt(row, "Drive.", ROUTE_TEMPLATE), ROUTE_TEMPLATE))
+    assert ROUTE_FEATURES == 8 and vec.shape == (STATE_VECTOR_DIM,)
+    np.testing.assert_allclose(
+        vec[LEAD_STATE_DIM:], [1.0, 8.33, 9.9, 1.2, 19.0, 4.5, 30.0, 150.0], rtol=1e-6
+    )  # a far point is clipped like a far goal
+    # the paper's prompt has no route: the block is all zeros, the rest unchanged
+    plain = state_vector(parse_prompt(bev_prompt(row, "Drive.")))
+    assert not plain[LEAD_STATE_DIM:].any()
+    np.testing.assert_array_equal(plain[:LEAD_STATE_DIM], vec[:LEAD_STATE_DIM])
+    # mirrored left to right, the route's y change sign and nothing else of the block does
+    np.testing.assert_array_equal(MIRROR_SIGNS[LEAD_STATE_DIM:], [1, 1, 1, -1, 1, -1, 1, -1])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -87,3 +88,25 @@ def make_row(
 def row_factory():
     """The ``make_row`` factory."""
     return make_row
+
+
+#: Two real corpus files with speed limits on their routes: 28.0 m/s, and 3.58 and 15.65 m/s.
+ROUTE_FILES = ("C-DEU_B471-1_4_T-1.xml", "USA_Peach-3_3_I-1-1.cr.xml")
+
+
+def build_route_data(root: Path, views: tuple[str, ...] = ("bev",)) -> tuple[Path, list[Path]]:
+    """A real build (and ``views`` renders) of copies of ``ROUTE_FILES`` under ``root``: DATA_DIR
+    and the copied files (tests may move or edit them)."""
+    import shutil
+
+    from stylevla.dataset.build import BuildConfig, build_dataset
+    from stylevla.render.run import RenderConfig, render_dataset
+
+    corpus = Path(__file__).parents[1] / "data" / "corpus"
+    files = [Path(shutil.copy(corpus / f, root / f)) for f in ROUTE_FILES]
+    out = root / "data"
+    build_dataset(
+        [str(f) for f in files], out, BuildConfig(samples=100, occlusion=False), workers=0
+    )
+    render_dataset(out, RenderConfig(views=views), workers=1)
+    return out, files

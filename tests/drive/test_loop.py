@@ -133,3 +133,40 @@ def test_reactive_agents_brake_behind_an_ego_that_brakes(straight_road, agents):
         assert moved.max() > 5.0  # it fell behind its log: it braked
         assert result.collision is None  # and did not run into the ego
         assert result.table.v[k, end] < 1.0 and math.isfinite(result.table.v[k, end])
+
+
+class _RouteFollower(Runner):
+    """A model trained on ``export --route`` prompts: it speeds up towards the route section's
+    target speed at 1 m/s² (and records each prompt's route)."""
+
+    def __init__(self) -> None:
+        super().__init__("route-follower")
+        from stylevla.export.prompts import ROUTE_TEMPLATE
+
+        self.template = ROUTE_TEMPLATE
+        self.routes: list[dict | None] = []
+
+    def predict(self, sample: EvalSample) -> str:
+        parsed = parse_prompt(sample.prompt, self.template)
+        self.routes.append(parsed.route)
+        state = parsed.current_state.copy()
+        state[3] = 1.0 if parsed.route and parsed.route["speed"] > state[2] + 0.5 else 0.0
+        return format_states(constant_acceleration(state, 6))
+
+    def predict_messages(self, messages: list[dict[str, Any]]) -> str:
+        raise NotImplementedError
+
+
+def test_a_model_of_route_prompts_is_asked_with_the_route_ahead_of_its_driven_state(straight_road):
+    episode = _episode(straight_road("route.xml", with_obstacle=False))
+    runner = _RouteFollower()
+    result = drive_episode(episode, ModelPolicy(runner), "default", NO_ANIMATION)
+    assert len(runner.routes) == len(result.ticks) > 4 and all(runner.routes)
+    # no sign on the test road: the target is the episode's desired speed, at every tick
+    assert {r["speed"] for r in runner.routes} == {round(episode.desired_speed, 2)}
+    # the straight road ahead: 10, 20 and 40 m along x (from the nearest of the route's vertices,
+    # 1 m apart), on the ego's line
+    for route in runner.routes:
+        np.testing.assert_allclose([p[0] for p in route["points"]], [10, 20, 40], atol=0.51)
+        np.testing.assert_allclose([p[1] for p in route["points"]], 0.0, atol=0.2)
+    assert result.states[-1].v > result.states[0].v + 1.0

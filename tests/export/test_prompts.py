@@ -2,24 +2,29 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
+from stylevla.export.prompt_parse import parse_prompt
 from stylevla.export.prompts import (
     DEFAULT_TEMPLATE,
     HELD_OUT_COMMANDS,
     IMAGE_TOKEN,
+    ROUTE_TEMPLATE,
     STYLE_COMMANDS,
     PromptTemplate,
     bev_prompt,
     command_rng,
     fpv_prompt,
+    has_route_section,
     human_turn,
     load_template,
     save_template,
     style_command,
+    with_route_section,
 )
 from stylevla.styles import STYLES
 
@@ -174,6 +179,26 @@ def test_template_rejects_unknown_placeholders():
     assert "Goal (within 30 m):" in bev_prompt(make_row(), "c", custom)
 
 
+def test_the_route_section_is_written_and_read_back_only_when_the_template_has_it():
+    row = dict(make_row(), route=ROUTE)
+    plain = bev_prompt(row, "c")
+    assert "Route Ahead" not in plain and parse_prompt(plain).route is None
+    text = bev_prompt(row, "c", ROUTE_TEMPLATE)
+    assert "Route Ahead:\nTarget speed 13.89 m/s" in text
+    assert text.index("Goal Region:") < text.index("Route Ahead:") < text.index("Style Command:")
+    parsed = parse_prompt(text, ROUTE_TEMPLATE)
+    assert parsed.route == {"speed": 13.89, "points": [(10.0, 0.1), (19.8, -1.5), (38.0, -7.25)]}
+    assert parse_prompt(fpv_prompt(row, "c", ROUTE_TEMPLATE), ROUTE_TEMPLATE).route == parsed.route
+    # a template with a route section refuses a row without a route, by name
+    with pytest.raises(ValueError, match="no route"):
+        bev_prompt(make_row(), "c", ROUTE_TEMPLATE)
+    # --route on an optimised template adds the wording only where it has none
+    custom = PromptTemplate(goal_header="Goal:")
+    assert with_route_section(custom).goal_header == "Goal:"
+    assert has_route_section(with_route_section(custom)) and not has_route_section(custom)
+    assert with_route_section(ROUTE_TEMPLATE) is ROUTE_TEMPLATE
+
+
 def _goal_variants():
     base = make_row()
     g = base["goal"]
@@ -192,10 +217,15 @@ def _goal_variants():
     return rows
 
 
+ROUTE = {"speed": 13.89, "points": [[10.0, 0.1], [19.8, -1.5], [38.0, -7.25]]}
+
+
 def test_every_template_field_is_used_and_its_placeholders_filled():
-    rows = _goal_variants()
-    for field in DEFAULT_TEMPLATE.to_dict():
-        marked = PromptTemplate(**{field: getattr(DEFAULT_TEMPLATE, field) + " [{radius}]"})
+    rows = [dict(r, route=ROUTE) for r in _goal_variants()]
+    for field in ROUTE_TEMPLATE.to_dict():
+        marked = dataclasses.replace(
+            ROUTE_TEMPLATE, **{field: getattr(ROUTE_TEMPLATE, field) + " [{radius}]"}
+        )
         texts = [f(r, "c", marked) for r in rows for f in (bev_prompt, fpv_prompt)]
         assert not any("{radius}" in t for t in texts), field
         assert any("[30]" in t for t in texts), f"template field {field} is never used"

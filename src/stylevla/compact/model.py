@@ -50,7 +50,13 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import Tensor, nn
 
-from stylevla.compact.prompt_inputs import BASE_STATE_DIM, HISTORY_FEATURES, STATE_VECTOR_DIM
+from stylevla.compact.prompt_inputs import (
+    BASE_STATE_DIM,
+    HISTORY_FEATURES,
+    LEAD_STATE_DIM,
+    ROUTE_FEATURES,
+    STATE_VECTOR_DIM,
+)
 from stylevla.compact.text import TEXT_DIM
 from stylevla.dataset.instance import HISTORY_STEPS
 from stylevla.kinematics import FUTURE_DT, ctrv_arc, wrap_angle
@@ -88,8 +94,10 @@ class CompactModelConfig:
     hidden: int = 512
     dropout: float = 0.1
     #: the first this many numbers of the state vector are read: ``BASE_STATE_DIM`` (history,
-    #: agents, goal) or ``STATE_VECTOR_DIM`` (and the lead block)
+    #: agents, goal) or ``LEAD_STATE_DIM`` (and the lead block)
     state_dim: int = BASE_STATE_DIM
+    #: also read the route block (the prompt's route section, ``export --route``)
+    route_features: bool = False
     cruise_gate: bool = True
     image_crop: tuple[float, float, float, float] | None = None
     decoder: str = "states"  #: "states" (residual states) or "kinematic" (a, ω controls)
@@ -97,9 +105,9 @@ class CompactModelConfig:
     modes: int = 1  #: answers of the decoder; the one ``mode_head`` rates most likely is given
 
     def __post_init__(self) -> None:
-        if self.state_dim not in (BASE_STATE_DIM, STATE_VECTOR_DIM):
+        if self.state_dim not in (BASE_STATE_DIM, LEAD_STATE_DIM):
             raise ValueError(
-                f"state_dim must be {BASE_STATE_DIM} (no lead block) or {STATE_VECTOR_DIM}, "
+                f"state_dim must be {BASE_STATE_DIM} (no lead block) or {LEAD_STATE_DIM}, "
                 f"got {self.state_dim}"
             )
         if self.decoder not in DECODERS:
@@ -123,6 +131,18 @@ class CompactModelConfig:
                     f"image_crop must be fractions (left, top, right, bottom) with "
                     f"0 <= left < right <= 1 and 0 <= top < bottom <= 1, got {list(crop)}"
                 )
+
+    @property
+    def state_inputs(self) -> int:
+        """Numbers of the state vector the model reads: ``state_dim`` and the route block."""
+        return self.state_dim + (ROUTE_FEATURES if self.route_features else 0)
+
+    def read_state(self, state: Tensor) -> Tensor:
+        """The (B, ``state_inputs``) part of (B, ``STATE_VECTOR_DIM``) state vectors it reads."""
+        head = state[..., : self.state_dim]
+        if not self.route_features:
+            return head
+        return torch.cat([head, state[..., LEAD_STATE_DIM:STATE_VECTOR_DIM]], dim=-1)
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -297,7 +317,7 @@ class CompactVLA(nn.Module):
             self.text.append(nn.Dropout(cfg.dropout))
             self.text.append(nn.Linear(cfg.text_dim, N_STYLES))
         self.state = nn.Sequential(
-            nn.Linear(cfg.state_dim, cfg.state_hidden),
+            nn.Linear(cfg.state_inputs, cfg.state_hidden),
             nn.ReLU(),
             nn.Linear(cfg.state_hidden, cfg.state_hidden),
             nn.ReLU(),
@@ -313,8 +333,8 @@ class CompactVLA(nn.Module):
                 cfg.hidden, self.heads * cfg.modes * cfg.horizon_steps * self.outputs_per_step
             ),
         )
-        self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
-        self.register_buffer("state_std", torch.ones(cfg.state_dim))
+        self.register_buffer("state_mean", torch.zeros(cfg.state_inputs))
+        self.register_buffer("state_std", torch.ones(cfg.state_inputs))
         self.mode_head: nn.Module | None = None
         if cfg.modes > 1:
             self.mode_head = nn.Sequential(
@@ -340,9 +360,12 @@ class CompactVLA(nn.Module):
     def set_state_stats(self, mean: Tensor, std: Tensor) -> None:
         """Standardisation of the state vector (fitted on the training split; statistics of a
         longer vector are cut to the numbers this model reads)."""
-        n = self.config.state_dim
-        self.state_mean.copy_(torch.as_tensor(mean, dtype=torch.float32)[:n])
-        self.state_std.copy_(torch.as_tensor(std, dtype=torch.float32)[:n].clamp_min(STD_FLOOR))
+        mean, std = (torch.as_tensor(x, dtype=torch.float32) for x in (mean, std))
+        if mean.shape[-1] == STATE_VECTOR_DIM:
+            mean, std = self.config.read_state(mean), self.config.read_state(std)
+        n = self.config.state_inputs
+        self.state_mean.copy_(mean[:n])
+        self.state_std.copy_(std[:n].clamp_min(STD_FLOOR))
 
     def fused_for_inference(self) -> CompactVLA:
         """A copy in eval mode with each conv + batch norm + ReLU folded into one conv (about
@@ -428,7 +451,7 @@ class CompactVLA(nn.Module):
         parts = [self.vision(image)]
         if text_features is not None:
             parts.append(text_features)
-        state = state[:, : self.config.state_dim].float()  # a model without the lead block
+        state = self.config.read_state(state).float()  # the blocks this model reads
         parts.append(
             self.state(((state - self.state_mean) / self.state_std).clamp(-Z_CLIP, Z_CLIP))
         )

@@ -19,7 +19,13 @@ mostly in the car ahead, the model braking at −1 m/s² with 1 s to collision. 
 did not change that beyond the spread of two training seeds (``docs/closed_loop.md``, "Every
 clean state, a lead block, three answers"), so it is off by default. A model reads the first
 ``CompactModelConfig.state_dim`` numbers: 180 (``BASE_STATE_DIM``: history, agents, goal —
-every model trained before the block existed) or 186 (``STATE_VECTOR_DIM``, with it).
+every model trained before the block existed) or 186 (``LEAD_STATE_DIM``, with it).
+
+The **route block** (``ROUTE_FEATURES`` numbers, last) is the prompt's optional route section
+(``export --route``): present, the planner's target speed and the route's (x, y) 10, 20 and 40 m
+ahead — the two facts that decide much of the planner's answer and that the paper's prompt does
+not carry. Models with ``route_features`` read it beside their ``state_dim`` numbers; without a
+route section it is all zeros.
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from stylevla.constants import EGO_LENGTH, EGO_WIDTH
+from stylevla.constants import EGO_LENGTH, EGO_WIDTH, ROUTE_AHEAD_M
 from stylevla.dataset.instance import HISTORY_STEPS, MAX_AGENTS
 from stylevla.export.prompt_parse import ParsedPrompt
 from stylevla.kinematics import fit_yaw_rate, fit_yaw_rates
@@ -61,10 +67,15 @@ GOAL_FEATURES = 14
 #: Lead: present, gap (m), speed along the ego's path (m/s), closing speed (m/s), inverse time
 #: to collision (1/s), deceleration that stops the closing within the gap (m/s²).
 LEAD_FEATURES = 6
+#: Route: present, target speed (m/s), then (x, y) of the route at each ``ROUTE_AHEAD_M`` (m).
+ROUTE_FEATURES = 2 + 2 * len(ROUTE_AHEAD_M)
 #: History, agents and goal: the state vector of models trained without the lead block.
 BASE_STATE_DIM = HISTORY_STEPS * HISTORY_FEATURES + MAX_AGENTS * AGENT_FEATURES + GOAL_FEATURES
-#: Length of ``state_vector`` (the compact model's numeric input; not the 5 of a state).
-STATE_VECTOR_DIM = BASE_STATE_DIM + LEAD_FEATURES
+#: History, agents, goal and the lead block: a model's ``state_dim`` is this or ``BASE_STATE_DIM``.
+LEAD_STATE_DIM = BASE_STATE_DIM + LEAD_FEATURES
+#: Length of ``state_vector`` (the compact model's numeric input; not the 5 of a state): the
+#: route block comes last, read by models with ``route_features``.
+STATE_VECTOR_DIM = LEAD_STATE_DIM + ROUTE_FEATURES
 #: Bound of the history's fitted yaw rate used by the motion prior and the lead's corridor
 #: (rad/s): a noisy fit on a slow vehicle must not make the prior spin.
 MAX_PRIOR_YAW_RATE = 1.0
@@ -80,6 +91,8 @@ LEAD_CLIP_DECEL = 20.0
 _GOAL_KINDS = ("shape", "lanelet", "route_end")
 #: Positions beyond this (m) are clipped: far goals only say "keep going that way".
 GOAL_CLIP_M = 150.0
+#: Clip of the route's target speed (m/s).
+ROUTE_CLIP_SPEED = 70.0
 
 
 def _clipped(value: float | str | None, clip: float) -> float:
@@ -191,6 +204,16 @@ def _goal_block(goal: dict[str, float | str | None]) -> list[float]:
     return out
 
 
+def route_block(route: dict | None) -> list[float]:
+    """The route block of a prompt's route section (all zeros when it has none)."""
+    if not route:
+        return [0.0] * ROUTE_FEATURES
+    out = [1.0, _clipped(route.get("speed"), ROUTE_CLIP_SPEED)]
+    for x, y in route["points"]:
+        out += [_clipped(x, GOAL_CLIP_M), _clipped(y, GOAL_CLIP_M)]
+    return out
+
+
 def _history_block(history: np.ndarray) -> np.ndarray:
     """(N, K, 6) history rows → (N, HISTORY_STEPS · HISTORY_FEATURES), padded at the oldest
     end: x, y, v, a, heading (0 where missing) and whether the row is complete."""
@@ -224,9 +247,12 @@ def state_vectors(
         [_goal_block(p.goal) for p in inputs], dtype=np.float32
     ).reshape(n, GOAL_FEATURES)
     rates = prior_yaw_rates(inputs) if yaw_rates is None else yaw_rates
-    out[:, BASE_STATE_DIM:] = np.array(
+    out[:, BASE_STATE_DIM:LEAD_STATE_DIM] = np.array(
         [lead_block(p, float(w)) for p, w in zip(inputs, rates, strict=True)], dtype=np.float32
     ).reshape(n, LEAD_FEATURES)
+    out[:, LEAD_STATE_DIM:] = np.array(
+        [route_block(p.route) for p in inputs], dtype=np.float32
+    ).reshape(n, ROUTE_FEATURES)
     return out
 
 
@@ -239,6 +265,7 @@ def _mirror_signs() -> np.ndarray:
     signs[h_end + 2 : a_end : AGENT_FEATURES] = -1.0  # agent y
     signs[h_end + 5 : a_end : AGENT_FEATURES] = -1.0  # agent sin(heading)
     signs[a_end + 1] = -1.0  # goal y (the lead block reads the same on either side)
+    signs[LEAD_STATE_DIM + 3 :: 2] = -1.0  # the route's y
     return signs
 
 

@@ -27,7 +27,7 @@ import torch
 from stylevla.compact.data import encode_inputs, image_array, load_image
 from stylevla.compact.model import CompactVLA
 from stylevla.compact.pretrained import resolve_model_path
-from stylevla.compact.prompt_inputs import STATE_VECTOR_DIM
+from stylevla.compact.prompt_inputs import LEAD_STATE_DIM, STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 from stylevla.compact.train import (
     load_model,
@@ -78,6 +78,12 @@ class CompactRunner(Runner):
     def predict_arrays(self, prompts: Sequence[str], images: Sequence[np.ndarray]) -> np.ndarray:
         """(N, T, 5) physical states for prompts and frames already made ``image_array``s."""
         batch = encode_inputs(prompts, images, self.template)
+        if self.model.config.route_features and not batch.states[:, LEAD_STATE_DIM].all():
+            raise ValueError(
+                "this model reads the prompt's Route Ahead section (it was trained on an "
+                "`export --route` export) and a prompt has none; write it with the model's "
+                "prompt template (final/prompt_template.json)"
+            )
         text = self.encoder.encode(batch.commands)
         with self._lock, torch.inference_mode():
             pred = self._policy(
@@ -160,7 +166,8 @@ def _frozen_policy(model: CompactVLA, normalizer: Normalizer) -> Callable[..., t
 
 
 def from_spec(name: str, context: RunnerContext, **settings: Any) -> CompactRunner:
-    """``compact:RUN_DIR``, ``compact:pretrained`` or ``compact:pretrained-bev`` (the shipped
+    """``compact:RUN_DIR``, ``compact:pretrained``, ``compact:pretrained-bev`` or
+    ``compact:pretrained-route`` (the shipped
     models) for the runner registry (``eval.runners``); with an export in ``context``, one of
     the other view is refused (``check_view``)."""
     # the spec as asked is the run's name (reports say compact:pretrained, not the folder)

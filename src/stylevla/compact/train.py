@@ -60,12 +60,18 @@ from stylevla.compact.model import (
     decode_states,
     motion_prior,
 )
-from stylevla.compact.prompt_inputs import BASE_STATE_DIM, MIRROR_SIGNS, STATE_VECTOR_DIM
+from stylevla.compact.prompt_inputs import BASE_STATE_DIM, LEAD_STATE_DIM, MIRROR_SIGNS
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
 from stylevla.export.llava import export_template, export_view
-from stylevla.export.prompts import DEFAULT_TEMPLATE, PromptTemplate, load_template, save_template
+from stylevla.export.prompts import (
+    DEFAULT_TEMPLATE,
+    PromptTemplate,
+    has_route_section,
+    load_template,
+    save_template,
+)
 from stylevla.kinematics import FUTURE_DT
 from stylevla.styles import STYLES
 from stylevla.train.config import COMPACT_MODEL, config_from_dict, load_config_dict
@@ -109,8 +115,10 @@ class CompactConfig:
     decoder: str = CompactModelConfig.decoder
     style_heads: bool = CompactModelConfig.style_heads
     #: read the state vector's lead block too (``prompt_inputs``: the nearest agent in the
-    #: corridor ahead): the model's ``state_dim`` is then ``STATE_VECTOR_DIM``
+    #: corridor ahead): the model's ``state_dim`` is then ``LEAD_STATE_DIM``
     lead_features: bool = False
+    #: read the route block (the prompt's route section: needs an ``export --route`` export)
+    route_features: bool = CompactModelConfig.route_features
     modes: int = CompactModelConfig.modes
     mode_weight: float = 1.0  #: weight of the mode head's cross-entropy (``modes`` > 1)
     #: which style heads a sample trains: ``all`` the styles whose future the export has from
@@ -190,7 +198,7 @@ class CompactConfig:
             if f.name in {g.name for g in dataclasses.fields(self)}
         }
         shared["channels"] = tuple(self.channels)
-        shared["state_dim"] = STATE_VECTOR_DIM if self.lead_features else BASE_STATE_DIM
+        shared["state_dim"] = LEAD_STATE_DIM if self.lead_features else BASE_STATE_DIM
         if self.image_crop is not None:
             shared["image_crop"] = tuple(self.image_crop)
         return CompactModelConfig(horizon_steps=self.horizon_steps, **shared)
@@ -572,6 +580,11 @@ def check_export_view(cfg: CompactConfig) -> None:
         raise ValueError(
             f"{cfg.export_dir} is a {view.upper()} export but the config says view: {cfg.view} "
             f"(configs/train/compact_{view}.yaml trains {view.upper()} exports)"
+        )
+    if cfg.route_features and not has_route_section(export_template(cfg.export_dir)):
+        raise ValueError(
+            f"route_features: true needs prompts with the route section, and {cfg.export_dir} "
+            "has none: export it with `stylevla export ... --route`"
         )
 
 

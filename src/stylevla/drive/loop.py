@@ -4,7 +4,9 @@ Design, per tick (the ego at its actual state, scenario time on the 0.1 s grid):
 
 1. the planning-instance fields a prompt is written from — 0.5 s of history from the *driven*
    states, the 10 nearest agents where they are now, the goal — come from ``dataset.rows``, the
-   code ``build`` uses, on the episode with the live obstacle table (``drive.agents``);
+   code ``build`` uses, on the episode with the live obstacle table (``drive.agents``); when
+   the policy's template has the route section (``export --route``), the route ahead of the
+   driven state too (``scenarios.route_ahead``, the planner's own target speed and route);
 2. the view is drawn by the native renderer (``render.bev`` / ``render.fpv``) from the scene of
    that row (``render.scene.scene_for_instance``, as ``render`` does for an instance);
 3. the prompt is ``export.prompts``' BEV or FPV turn with the policy's template, the episode's
@@ -156,12 +158,17 @@ class Views:
 
 
 def prompt_row(
-    episode: Episode, state: EgoState, executed: list[EgoState], horizon_s: float
+    episode: Episode,
+    state: EgoState,
+    executed: list[EgoState],
+    horizon_s: float,
+    with_route: bool = False,
 ) -> dict:
-    """The planning-instance fields a prompt and a render need, from the driven states."""
+    """The planning-instance fields a prompt and a render need, from the driven states;
+    ``with_route`` adds the route section's (``scenarios.route_ahead``, as ``export --route``)."""
     from stylevla.dataset.rows import agent_rows, goal_row, history_rows
 
-    return {
+    row = {
         "horizon_s": float(horizon_s),
         "time_s": round(state.time_step * STEP_DT, 3),
         "ego_history": history_rows(executed, state),
@@ -169,6 +176,26 @@ def prompt_row(
         "goal": goal_row(episode, state),
         "frame": {"x0": state.x, "y0": state.y, "theta0": state.heading},
     }
+    if with_route:
+        row["route"] = route_geometry(episode, horizon_s).ahead_of(state).to_row()
+    return row
+
+
+_ROUTES: dict[int, tuple[Episode, float, Any]] = {}
+
+
+def route_geometry(episode: Episode, horizon_s: float):
+    """The episode's ``RouteGeometry``, built once per episode object (a few are kept)."""
+    from stylevla.scenarios.route_ahead import RouteGeometry
+
+    hit = _ROUTES.get(id(episode))
+    if hit is not None and hit[0] is episode and hit[1] == horizon_s:
+        return hit[2]
+    geometry = RouteGeometry(episode, horizon_s)
+    if len(_ROUTES) >= 8:
+        _ROUTES.pop(next(iter(_ROUTES)))
+    _ROUTES[id(episode)] = (episode, horizon_s, geometry)
+    return geometry
 
 
 def episode_command(episode: Episode, style: str, seed: int, held_out: bool) -> str:
@@ -231,12 +258,13 @@ def ask_policy(
     endpoint's is the tick's failure; ``EndpointError`` propagates."""
     from stylevla.eval.parse import parse_answer
     from stylevla.eval.runners.openai_runner import EndpointError
-    from stylevla.export.prompts import bev_prompt, fpv_prompt
+    from stylevla.export.prompts import bev_prompt, fpv_prompt, has_route_section
     from stylevla.render.scene import scene_for_instance
 
     write_prompt = write_prompt or (bev_prompt if view == "bev" else fpv_prompt)
     t_start = time.perf_counter()
-    row = prompt_row(episode, state, executed, horizon_s)
+    with_route = has_route_section(policy.template)
+    row = prompt_row(episode, state, executed, horizon_s, with_route)
     prompt = write_prompt(row, command, policy.template, horizon=horizon_s)
     t_prompt = time.perf_counter()
     scene = None

@@ -54,7 +54,7 @@ import math
 import os
 import shutil
 from collections import Counter
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +74,7 @@ from stylevla.export.prompts import (
     counterfactual_command,
     counterfactual_id,
     fpv_prompt,
+    has_route_section,
     human_turn,
     style_command,
     with_command,
@@ -510,6 +511,8 @@ def export_dataset(
     recovery: bool = True,
     recovery_unfiltered: bool = False,
     ambiguity_tol: float = AMBIGUITY_ADE_M,
+    route_workers: int = 1,
+    on_route_progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Export ``DATA_DIR``'s instances to ``out_dir`` (layout in the module docstring).
 
@@ -528,8 +531,12 @@ def export_dataset(
     here (this function's callers opt in) and on in the CLI's defaults. ``recovery`` exports the
     dataset's recovery instances as train samples (module docstring; False leaves them out);
     ``recovery_unfiltered`` takes them whether the conformance filter kept them or not (the
-    clean samples still need ``kept``). Raises ``ValueError`` with
-    a readable message for bad options or when nothing is left to export.
+    clean samples still need ``kept``). A ``template`` with a route section
+    (``prompts.ROUTE_TEMPLATE``, ``export --route``) gets each instance's route from the files the
+    dataset was built from (``dataset.route_rows``, in ``route_workers`` processes,
+    ``on_route_progress(i, n)`` per scenario); instances whose scenario no longer loads are left
+    out, counted (``counts.no_route``) and their reasons kept (``route_failures``). Raises
+    ``ValueError`` with a readable message for bad options or when nothing is left to export.
     """
     if split_by not in SPLIT_BY:
         raise ValueError(f"split_by must be one of {', '.join(SPLIT_BY)}, got {split_by!r}")
@@ -566,6 +573,17 @@ def export_dataset(
             + ("" if include_all else " (include every instance with include_all)")
         )
     _check_rows_horizon(selected, horizon)
+    route_failures: dict[str, str] = {}
+    no_route = 0
+    if has_route_section(template):
+        selected, rec_selected, no_route, route_failures = _with_routes(
+            data_dir, selected, rec_selected, route_workers, on_route_progress
+        )
+        if not selected:
+            raise ValueError(
+                f"nothing to export from {data_dir} with the route section: no instance's "
+                f"scenario could be loaded again ({'; '.join(sorted(set(route_failures.values()))[:3])})"
+            )
 
     sel_rows = [row for row, _ in selected]
     # the split weighs every instance of the dataset (not only the exported ones), so exports
@@ -636,6 +654,7 @@ def export_dataset(
         for split in SPLITS
     }
     counts["exported"] = n_clean  # factual clean samples
+    counts["no_route"] = no_route
     counts["counterfactual"] = {
         "train": len(extra),
         "by_style": {st: sum(1 for s in extra if s["style"] == st) for st in STYLES},
@@ -675,7 +694,9 @@ def export_dataset(
             "recovery": bool(recovery),
             "recovery_unfiltered": bool(recovery_unfiltered),
             "ambiguity_tol": float(ambiguity_tol),
+            "route": has_route_section(template),
         },
+        "route_failures": route_failures,
         "counts": counts,
         "split_report": split_report(kept_rows, assignment, synthetic),
         "source_report": source_report(kept_rows, assignment, scenario_sources, synthetic),
@@ -696,6 +717,32 @@ def export_dataset(
     return {
         k: v for k, v in summary.items() if k not in ("scenarios", "template", "scenario_sources")
     }
+
+
+def _with_routes(
+    data_dir: Path,
+    selected: list[tuple[dict[str, Any], str]],
+    rec_selected: list[tuple[dict[str, Any], str]],
+    workers: int,
+    on_progress: Callable[[int, int], None] | None,
+) -> tuple[list, list, int, dict[str, str]]:
+    """``selected`` and ``rec_selected`` with ``row["route"]`` set (``dataset.route_rows``),
+    without the rows that got none; their number and the scenarios' reasons."""
+    from stylevla.dataset.route_rows import route_by_instance
+
+    ids = {row["instance_id"] for row, _ in [*selected, *rec_selected]}
+    routes, failures = route_by_instance(data_dir, ids, workers=workers, on_progress=on_progress)
+
+    def attach(pairs: list[tuple[dict[str, Any], str]]) -> list[tuple[dict[str, Any], str]]:
+        return [
+            ({**row, "route": routes[row["instance_id"]]}, src)
+            for row, src in pairs
+            if row["instance_id"] in routes
+        ]
+
+    with_route, rec_with_route = attach(selected), attach(rec_selected)
+    missing = len(selected) + len(rec_selected) - len(with_route) - len(rec_with_route)
+    return with_route, rec_with_route, missing, failures
 
 
 def _without_ambiguous(

@@ -9,7 +9,8 @@ inputs, the prompt optimiser, figures) sees one parse of one contract, and a tem
   (their literal text up to the first placeholder or parenthesis);
 - tables (history, agents) are the rows under the header and its column line, comma separated,
   ``n/a`` read as NaN (the writer's ``_num``);
-- sentences with ``{placeholders}`` (goal, time and speed windows, the answer instruction) become
+- sentences with ``{placeholders}`` (goal, time and speed windows, the route section, the answer
+  instruction) become
   regular expressions with one number group per placeholder (a placeholder used twice must repeat
   its first value), so the horizon comes from the template's answer instruction, whatever its
   wording;
@@ -30,8 +31,15 @@ from typing import Any
 
 import numpy as np
 
+from stylevla.constants import ROUTE_AHEAD_M
 from stylevla.dataset.instance import MAX_AGENTS
-from stylevla.export.prompts import DEFAULT_TEMPLATE, IMAGE_TOKEN, PLACEHOLDER_RE, PromptTemplate
+from stylevla.export.prompts import (
+    DEFAULT_TEMPLATE,
+    IMAGE_TOKEN,
+    PLACEHOLDER_RE,
+    PromptTemplate,
+    has_route_section,
+)
 
 #: A number as the writer prints it (fixed decimals, optional minus) or ``n/a``.
 _NUM = r"(?:[+-]?\d+(?:\.\d+)?|n/a)"
@@ -63,6 +71,9 @@ class ParsedPrompt:
     goal: dict[str, Any] = field(default_factory=dict)
     command: str = ""
     horizon: float | None = None  #: s; None when the answer instruction is not the template's
+    #: the route section (``prompts.ROUTE_TEMPLATE``): ``{"speed": m/s, "points": [(x, y), ...]}``
+    #: at ``ROUTE_AHEAD_M``; None when the template or the prompt has none
+    route: dict[str, Any] | None = None
 
     @property
     def current_speed(self) -> float:
@@ -206,6 +217,23 @@ def _goal(blocks: list[str], t: PromptTemplate) -> dict[str, Any]:
     return goal
 
 
+def _route(blocks: list[str], t: PromptTemplate) -> dict[str, Any] | None:
+    if not has_route_section(t):
+        return None
+    block = _find_block(blocks, t.route_header)
+    m = sentence_regex(t.route_sentence).search(block) if block is not None else None
+    if not m:
+        return None
+    values = {k: _number(v) for k, v in m.groupdict().items()}
+    points = [
+        (values.get(f"route_x{i}"), values.get(f"route_y{i}"))
+        for i in range(1, len(ROUTE_AHEAD_M) + 1)
+    ]
+    if values.get("route_speed") is None or any(x is None or y is None for x, y in points):
+        return None
+    return {"speed": values["route_speed"], "points": points}
+
+
 def _command(blocks: list[str], t: PromptTemplate) -> str:
     block = _find_block(blocks, t.command_header)
     if block is None:
@@ -237,4 +265,5 @@ def parse_prompt(prompt: str, template: PromptTemplate = DEFAULT_TEMPLATE) -> Pa
         goal=_goal(blocks, template),
         command=_command(blocks, template),
         horizon=_horizon(prompt, template),
+        route=_route(blocks, template),
     )

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from stylevla.constants import ROUTE_AHEAD_M
 from stylevla.dataset.instance import (
     AGENT_RADIUS,
     FUTURE_DT,
@@ -196,6 +197,9 @@ PLACEHOLDERS: tuple[str, ...] = (
     "time_max",
     "v_min",
     "v_max",
+    "route_speed",
+    *(f"route_{axis}{i}" for i in range(1, len(ROUTE_AHEAD_M) + 1) for axis in "xy"),
+    *(f"route_d{i}" for i in range(1, len(ROUTE_AHEAD_M) + 1)),
 )
 PLACEHOLDER_RE = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
@@ -245,6 +249,10 @@ class PromptTemplate:
     goal_speed_between: str = "Arrive with a speed between {v_min} and {v_max} m/s."
     goal_speed_min: str = "Arrive with a speed of at least {v_min} m/s."
     goal_speed_max: str = "Arrive with a speed of at most {v_max} m/s."
+    #: The route section (after the goal): empty in the paper's template, so its prompts have
+    #: none; ``ROUTE_TEMPLATE`` words it (``export --route``). Rows without ``route`` get none.
+    route_header: str = ""
+    route_sentence: str = ""
     command_header: str = "Style Command:"
     answer_instruction: str = (
         "Answer with one JSON object and nothing else: {n_states} future ego states, one every "
@@ -271,6 +279,37 @@ class PromptTemplate:
 
 
 DEFAULT_TEMPLATE = PromptTemplate()
+#: The paper's template plus the route section (``export --route``): the planner's target speed
+#: and where its route goes (``scenarios.route_ahead``), what signs and a navigation system tell a
+#: driver.
+ROUTE_TEMPLATE = dataclasses.replace(
+    DEFAULT_TEMPLATE,
+    route_header="Route Ahead:",
+    route_sentence=(
+        "Target speed {route_speed} m/s (the speed limit where the map has one). The route passes "
+        + ", ".join(
+            f"x = {{route_x{i}}} m, y = {{route_y{i}}} m after {{route_d{i}}} m"
+            for i in range(1, len(ROUTE_AHEAD_M) + 1)
+        )
+        + "."
+    ),
+)
+
+
+def with_route_section(template: PromptTemplate) -> PromptTemplate:
+    """``template`` with ``ROUTE_TEMPLATE``'s route wording where it has none of its own."""
+    if has_route_section(template):
+        return template
+    return dataclasses.replace(
+        template,
+        route_header=ROUTE_TEMPLATE.route_header,
+        route_sentence=ROUTE_TEMPLATE.route_sentence,
+    )
+
+
+def has_route_section(template: PromptTemplate) -> bool:
+    """Whether prompts written with ``template`` carry the route section."""
+    return bool(template.route_header.strip() and template.route_sentence.strip())
 
 
 def save_template(
@@ -393,6 +432,19 @@ def _goal_section(row: Mapping[str, Any], t: PromptTemplate, values: Mapping[str
     return "\n".join([fill_placeholders(t.goal_header, vals), " ".join(parts)])
 
 
+def _route_section(row: Mapping[str, Any], t: PromptTemplate, values: Mapping[str, str]) -> str:
+    route = row["route"]
+    vals = dict(values)
+    vals["route_speed"] = _num(route["speed"], 2)
+    for i, ((x, y), dist) in enumerate(zip(route["points"], ROUTE_AHEAD_M, strict=True), start=1):
+        vals.update(
+            {f"route_x{i}": _num(x, 2), f"route_y{i}": _num(y, 2), f"route_d{i}": f"{dist:g}"}
+        )
+    return "\n".join(
+        [fill_placeholders(t.route_header, vals), fill_placeholders(t.route_sentence, vals)]
+    )
+
+
 def _prompt(
     row: Mapping[str, Any],
     command: str,
@@ -410,6 +462,13 @@ def _prompt(
     if with_agents:
         sections.append(_agents_section(row, template, values))
     sections.append(_goal_section(row, template, values))
+    if has_route_section(template):
+        if not row.get("route"):
+            raise ValueError(
+                f"instance {row.get('instance_id', '?')}: the template has a route section but "
+                "the row has no route (export --route computes it from the source files)"
+            )
+        sections.append(_route_section(row, template, values))
     sections.append("\n".join([fill_placeholders(template.command_header, values), command]))
     sections.append(fill_placeholders(template.answer_instruction, values))
     return "\n\n".join(sections)

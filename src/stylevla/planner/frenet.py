@@ -12,7 +12,8 @@ Design, per planning step:
    acceleration, so candidates whose |v·dψ/dt| exceeds ``VehicleParams.a_lat_max`` anywhere on
    the horizon are dropped here, for every style alike (a turn is driven slowly by everyone).
    The velocity-offset term aims at the map's speed limit along the route where the map has
-   one (``scenarios.speed_limits``), else at the episode's desired speed.
+   one, else at the episode's desired speed (``scenarios.route_ahead.RouteGeometry``, which
+   the prompt's optional route section reads too).
 3. Add our occlusion terms (phantom risk, visibility seeking), giving one cost matrix C (N × terms)
    for the shared sample pool; every style's cost is ``C @ w_style`` (numpy, all styles at once).
 4. For each style, check candidates in its cost order for collisions (obstacle occupancies over the
@@ -34,15 +35,10 @@ import shapely
 from stylevla.constants import EGO_LENGTH, EGO_WIDTH
 from stylevla.kinematics import wrap_angle
 from stylevla.planner.collision import CollisionWorld
-from stylevla.scenarios.load import REF_SPACING, STEP_DT, EgoState, Episode, extend_polyline
-from stylevla.scenarios.speed_limits import route_speed_limits
+from stylevla.scenarios.load import REF_SPACING, STEP_DT, EgoState, Episode
+from stylevla.scenarios.route_ahead import RouteGeometry
 from stylevla.styles import STYLE_COST_TERMS, STYLES, TABLE_I
 
-#: Straight extension of the reference path behind its start [m]. commonroad-route-planner starts
-#: a route at the start of the ego's lanelet, which may lie less than the rear-axle offset (1.42 m)
-#: behind the ego; frenetix projects the rear axle into the curvilinear frame, and such a frame is
-#: "x and/or y coordinate outside of projection domain". The crop keeps 15 m behind the ego.
-REF_BEHIND_M = 20.0
 #: Steps (0.1 s) a candidate from a state partly off the road may touch the road boundary.
 OFF_ROAD_STEPS = 10
 #: Cost terms identical for every style: Frenetix's default ``distance_to_reference_path`` weight.
@@ -205,10 +201,9 @@ class FrenetStylePlanner:
             veh.width,
             road_boundary=self.config.road_boundary,
         )
-        ref = extend_polyline(episode.reference_path, 0.0, REF_SPACING, behind=REF_BEHIND_M)
-        self._ref = ref
-        self._ref_s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref, axis=0).T))])
-        self._speed_limits = route_speed_limits(episode.scenario.lanelet_network, ref)
+        self.route = RouteGeometry(episode, self.config.horizon_s)
+        self._ref = self.route.ref
+        self._ref_s = self.route.ref_s
         self._road = None
         self.sensor = None
         if self.config.occlusion:
@@ -226,7 +221,7 @@ class FrenetStylePlanner:
 
     # ------------------------------------------------------------------ frames
     def _crop_reference(self, state: EgoState) -> tuple[np.ndarray, int]:
-        i0 = int(np.argmin(np.hypot(self._ref[:, 0] - state.x, self._ref[:, 1] - state.y)))
+        i0 = self.route.nearest_index(state.x, state.y)
         s0 = self._ref_s[i0]
         ahead = max(state.v, 5.0) * self.config.horizon_s * 1.5 + 40.0
         keep = (self._ref_s >= s0 - 15.0) & (self._ref_s <= s0 + ahead)
@@ -245,24 +240,10 @@ class FrenetStylePlanner:
         return state.x + c * x - s * y, state.y + s * x + c * y
 
     def desired_speed(self, state: EgoState, ref_index: int | None = None) -> float:
-        """The velocity-offset term's target from ``state``: the lowest map speed limit on the
-        route from the ego to ``max(v, 5) · H`` ahead (capping a goal velocity interval's centre
-        when the goal has one), else ``episode.desired_speed`` (maps without limits)."""
+        """The velocity-offset term's target from ``state`` (``RouteGeometry.desired_speed``)."""
         if ref_index is None:
             ref_index = self._crop_reference(state)[1]
-        s0 = self._ref_s[ref_index]
-        ahead = (self._ref_s >= s0) & (
-            self._ref_s <= s0 + max(state.v, 5.0) * self.config.horizon_s
-        )
-        window = self._speed_limits[ahead]
-        window = window[np.isfinite(window)]
-        if not len(window):
-            return float(self.episode.desired_speed)
-        limit = float(window.min())
-        velocity = self.episode.goal.velocity
-        if velocity is not None and math.isfinite(velocity[1]):
-            return min(float(self.episode.desired_speed), limit)
-        return limit
+        return self.route.desired_speed(state.v, ref_index)
 
     # ---------------------------------------------------------------- sampling
     def _sampling_matrix(

@@ -32,8 +32,9 @@ RUNNER_USAGE: dict[str, str] = {
     "oracle, rollout-style)",
     "openai": "openai:NAME --base-url URL (any OpenAI-compatible server)",
     "hf": "hf:PATH[:ADAPTER] (a local transformers VLM, optionally with a LoRA adapter)",
-    "compact": "compact:RUN_DIR (a trained compact VLA), compact:pretrained (the shipped FPV one) "
-    "or compact:pretrained-bev (the shipped BEV one)",
+    "compact": "compact:RUN_DIR (a trained compact VLA), compact:pretrained (the shipped FPV one), "
+    "compact:pretrained-bev (the shipped BEV one) or compact:pretrained-route (FPV, prompts of "
+    "export --route)",
 }
 
 
