@@ -38,6 +38,10 @@ Design:
   export with and without recovery samples has the same val and test files. Recovery samples
   need ``kept`` like the others unless ``recovery_unfiltered`` (the filter keeps few of them:
   their labels make up speed errors, which its longitudinal features read as atypical);
+- the route section (a ``template`` with one, ``prompts.ROUTE_TEMPLATE``; ``export --route``):
+  every selected instance gets its route from the source file the build planned
+  (``dataset.route_rows``: reloaded and SHA-checked; instances whose file is gone or changed are
+  left out and counted, the others go on); splits are assigned before, so they do not change;
 - deterministic: samples are sorted by instance id and nothing time- or machine-dependent is
   written, so the same inputs and seed give byte-identical JSON and Parquet files;
 - every file is written atomically; images are hard-linked from ``DATA_DIR/renders`` where the
