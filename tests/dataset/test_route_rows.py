@@ -22,6 +22,7 @@ from stylevla.export.prompt_parse import parse_prompt
 from stylevla.export.prompts import DEFAULT_TEMPLATE, ROUTE_TEMPLATE
 from stylevla.planner.frenet import FrenetStylePlanner, PlannerConfig
 from stylevla.scenarios.load import EgoState, load_episodes
+from stylevla.scenarios.route_ahead import RouteGeometry
 
 from .conftest import build_route_data
 
@@ -108,7 +109,7 @@ def test_export_route_writes_the_section_and_the_loop_writes_the_same(built, tmp
     # the closed loop's prompt row at an episode's start says what the export says there
     routes, _ = route_by_instance(data_dir)
     ep = load_episodes(files[0])[0][0]
-    row = prompt_row(ep, ep.initial, [], 3.0, with_route=True)
+    row = prompt_row(ep, ep.initial, [], 3.0, RouteGeometry(ep, 3.0))
     first = next(
         r["instance_id"]
         for r in _rows(data_dir)

@@ -97,21 +97,35 @@ def test_an_unparsable_answer_is_recorded_and_the_episode_goes_on(straight_road)
     assert np.all(np.diff(x) > 0.9) and np.allclose([s.v for s in result.states], 10.0)
 
 
-class _Braker(Runner):
-    """A model that brakes at 4 m/s² whatever it is asked (its answers are real answers)."""
+class _ConstantAcceleration(Runner):
+    """A model whose answer is a real constant-acceleration rollout from the prompt's current
+    state, at the acceleration ``acceleration(parsed prompt)`` chooses."""
 
-    def __init__(self) -> None:
-        super().__init__("braker")
-        self.template = make_runner("baseline:constant-velocity").template
+    def __init__(self, name: str, template) -> None:
+        super().__init__(name)
+        self.template = template
+
+    def acceleration(self, parsed) -> float:
+        raise NotImplementedError
 
     def predict(self, sample: EvalSample) -> str:
         parsed = parse_prompt(sample.prompt, self.template)
         state = parsed.current_state.copy()
-        state[3] = -4.0
+        state[3] = self.acceleration(parsed)
         return format_states(constant_acceleration(state, 6))
 
     def predict_messages(self, messages: list[dict[str, Any]]) -> str:
         raise NotImplementedError
+
+
+class _Braker(_ConstantAcceleration):
+    """A model that brakes at 4 m/s² whatever it is asked (its answers are real answers)."""
+
+    def __init__(self) -> None:
+        super().__init__("braker", make_runner("baseline:constant-velocity").template)
+
+    def acceleration(self, parsed) -> float:
+        return -4.0
 
 
 @pytest.mark.parametrize("agents", ["replay", "reactive"])
@@ -135,26 +149,19 @@ def test_reactive_agents_brake_behind_an_ego_that_brakes(straight_road, agents):
         assert result.table.v[k, end] < 1.0 and math.isfinite(result.table.v[k, end])
 
 
-class _RouteFollower(Runner):
+class _RouteFollower(_ConstantAcceleration):
     """A model trained on ``export --route`` prompts: it speeds up towards the route section's
     target speed at 1 m/s² (and records each prompt's route)."""
 
     def __init__(self) -> None:
-        super().__init__("route-follower")
         from stylevla.export.prompts import ROUTE_TEMPLATE
 
-        self.template = ROUTE_TEMPLATE
+        super().__init__("route-follower", ROUTE_TEMPLATE)
         self.routes: list[dict | None] = []
 
-    def predict(self, sample: EvalSample) -> str:
-        parsed = parse_prompt(sample.prompt, self.template)
+    def acceleration(self, parsed) -> float:
         self.routes.append(parsed.route)
-        state = parsed.current_state.copy()
-        state[3] = 1.0 if parsed.route and parsed.route["speed"] > state[2] + 0.5 else 0.0
-        return format_states(constant_acceleration(state, 6))
-
-    def predict_messages(self, messages: list[dict[str, Any]]) -> str:
-        raise NotImplementedError
+        return 1.0 if parsed.route and parsed.route["speed"] > parsed.current_speed + 0.5 else 0.0
 
 
 def test_a_model_of_route_prompts_is_asked_with_the_route_ahead_of_its_driven_state(straight_road):

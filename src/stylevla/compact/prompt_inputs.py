@@ -76,6 +76,8 @@ LEAD_STATE_DIM = BASE_STATE_DIM + LEAD_FEATURES
 #: Length of ``state_vector`` (the compact model's numeric input; not the 5 of a state): the
 #: route block comes last, read by models with ``route_features``.
 STATE_VECTOR_DIM = LEAD_STATE_DIM + ROUTE_FEATURES
+#: Index of the route block's "present" flag (1 where the prompt has a route section).
+ROUTE_PRESENT_INDEX = LEAD_STATE_DIM
 #: Bound of the history's fitted yaw rate used by the motion prior and the lead's corridor
 #: (rad/s): a noisy fit on a slow vehicle must not make the prior spin.
 MAX_PRIOR_YAW_RATE = 1.0

@@ -27,7 +27,7 @@ import torch
 from stylevla.compact.data import encode_inputs, image_array, load_image
 from stylevla.compact.model import CompactVLA
 from stylevla.compact.pretrained import resolve_model_path
-from stylevla.compact.prompt_inputs import LEAD_STATE_DIM, STATE_VECTOR_DIM
+from stylevla.compact.prompt_inputs import ROUTE_PRESENT_INDEX, STATE_VECTOR_DIM
 from stylevla.compact.text import TEXT_DIM
 from stylevla.compact.train import (
     load_model,
@@ -78,7 +78,7 @@ class CompactRunner(Runner):
     def predict_arrays(self, prompts: Sequence[str], images: Sequence[np.ndarray]) -> np.ndarray:
         """(N, T, 5) physical states for prompts and frames already made ``image_array``s."""
         batch = encode_inputs(prompts, images, self.template)
-        if self.model.config.route_features and not batch.states[:, LEAD_STATE_DIM].all():
+        if self.model.config.route_features and not batch.states[:, ROUTE_PRESENT_INDEX].all():
             raise ValueError(
                 "this model reads the prompt's Route Ahead section (it was trained on an "
                 "`export --route` export) and a prompt has none; write it with the model's "

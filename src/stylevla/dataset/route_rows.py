@@ -15,18 +15,19 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from stylevla.dataset.store import DatasetStore
 
-_ROUTE_COLUMNS = ["instance_id", "planning_problem_id", "source_sha256", "frame", "ego_history"]
+#: The instance columns the route of an instance is computed from.
+ROUTE_COLUMNS = ("instance_id", "planning_problem_id", "source_sha256", "frame", "ego_history")
 
 
 def _scenario_routes(
-    task: tuple[str, str, str, float, list[dict[str, Any]]],
+    task: tuple[str, str, str, float, list[Mapping[str, Any]]],
 ) -> tuple[str, dict[str, dict[str, Any]], str]:
     """(key, instance_id → route row, reason) of one scenario's instances."""
     from stylevla.scenarios.load import file_sha256, load_episodes
@@ -61,35 +62,33 @@ def _scenario_routes(
 
 def route_by_instance(
     data_dir: str | os.PathLike[str],
-    instance_ids: set[str] | None = None,
+    rows: Iterable[Mapping[str, Any]] | None = None,
     workers: int = 1,
     on_progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
-    """Instance id → ``{"speed", "points"}`` (``RouteAhead.to_row``) for the instances of
-    ``data_dir`` (only ``instance_ids`` when given), and scenario key → reason for the scenarios
-    whose instances got none. ``on_progress(i, n)`` follows each scenario."""
+    """Instance id → ``{"speed", "points"}`` (``RouteAhead.to_row``) for ``rows`` (instance
+    rows with at least ``ROUTE_COLUMNS``; None: every instance of ``data_dir``, read from its
+    store), and scenario key → reason for the scenarios whose instances got none.
+    ``on_progress(i, n)`` follows each scenario."""
     store = DatasetStore(data_dir)
     manifest = store.load_manifest()
     horizon_s = float(manifest.get("config", {}).get("horizon_s", 3.0))
-    by_sha: dict[str, tuple[str, str]] = {}
-    for key, entry in manifest["scenarios"].items():
-        if entry.get("status") == "done" and entry.get("file"):
-            by_sha[str(entry.get("sha256", ""))] = (key, str(entry["file"]))
-    rows_by_key: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    files = {
+        str(entry.get("sha256", "")): (key, str(entry["file"]))
+        for key, entry in manifest["scenarios"].items()
+        if entry.get("status") == "done" and entry.get("file")
+    }
+    if rows is None:
+        rows = store.read_instances(columns=list(ROUTE_COLUMNS)).to_pylist()
+    by_sha: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
     failures: dict[str, str] = {}
-    for row in store.read_instances(columns=_ROUTE_COLUMNS).to_pylist():
-        if instance_ids is not None and row["instance_id"] not in instance_ids:
-            continue
+    for row in rows:
         sha = str(row["source_sha256"])
-        if sha not in by_sha:
+        if sha in files:
+            by_sha[sha].append(row)
+        else:
             failures[f"sha256:{sha[:10]}"] = "no scenario of the manifest has this file hash"
-            continue
-        rows_by_key[by_sha[sha][0]].append(row)
-    tasks = [
-        (key, by_sha_key[1], sha, horizon_s, rows_by_key[key])
-        for sha, by_sha_key in by_sha.items()
-        if (key := by_sha_key[0]) in rows_by_key
-    ]
+    tasks = [(*files[sha], sha, horizon_s, group) for sha, group in by_sha.items()]
     routes: dict[str, dict[str, Any]] = {}
 
     def record(i: int, result: tuple[str, dict[str, dict[str, Any]], str]) -> None:

@@ -109,6 +109,11 @@ class LookaheadPlanner:
     def world(self):
         return self._planner.world
 
+    @property
+    def route(self):
+        """The rollout's ``RouteGeometry`` (the planner's own: the route section of a prompt)."""
+        return self._planner.route
+
     def plan_ahead(self, state: EgoState, styles: tuple[str, ...]) -> StepResult | None:
         """The planner's result from ``state``, kept for the rollout; None where the planner
         cannot plan from it at all (frenetix raises, e.g. for a state heading against the
@@ -160,7 +165,7 @@ class ModelDriver:
         c = self.context
         asked = ask_policy(
             c.policy, c.views, c.view, c.episode, self.style, self.command,
-            state, self.executed, c.horizon_s, self.ticks,
+            state, self.executed, c.horizon_s, self.ticks, route=c.planner.route,
         )  # fmt: skip
         if not asked.ok:
             return "failed_answer"

@@ -48,6 +48,7 @@ from stylevla.drive.checks import OFF_ROAD_M, EgoChecks
 from stylevla.drive.policy import Policy, Tick, TickAnswer
 from stylevla.drive.tracker import ANSWER_STRIDE, Plan, make_tracker
 from stylevla.scenarios.load import EgoState, Episode, ObstacleTable
+from stylevla.scenarios.route_ahead import RouteGeometry
 
 VIEWS: tuple[str, ...] = ("bev", "fpv")
 #: End reasons of an episode, in the order they are checked at a step.
@@ -162,10 +163,10 @@ def prompt_row(
     state: EgoState,
     executed: list[EgoState],
     horizon_s: float,
-    with_route: bool = False,
+    route: RouteGeometry | None = None,
 ) -> dict:
-    """The planning-instance fields a prompt and a render need, from the driven states;
-    ``with_route`` adds the route section's (``scenarios.route_ahead``, as ``export --route``)."""
+    """The planning-instance fields a prompt and a render need, from the driven states; with
+    the episode's ``route``, the route section's too (as ``export --route`` writes them)."""
     from stylevla.dataset.rows import agent_rows, goal_row, history_rows
 
     row = {
@@ -176,26 +177,9 @@ def prompt_row(
         "goal": goal_row(episode, state),
         "frame": {"x0": state.x, "y0": state.y, "theta0": state.heading},
     }
-    if with_route:
-        row["route"] = route_geometry(episode, horizon_s).ahead_of(state).to_row()
+    if route is not None:
+        row["route"] = route.ahead_of(state).to_row()
     return row
-
-
-_ROUTES: dict[int, tuple[Episode, float, Any]] = {}
-
-
-def route_geometry(episode: Episode, horizon_s: float):
-    """The episode's ``RouteGeometry``, built once per episode object (a few are kept)."""
-    from stylevla.scenarios.route_ahead import RouteGeometry
-
-    hit = _ROUTES.get(id(episode))
-    if hit is not None and hit[0] is episode and hit[1] == horizon_s:
-        return hit[2]
-    geometry = RouteGeometry(episode, horizon_s)
-    if len(_ROUTES) >= 8:
-        _ROUTES.pop(next(iter(_ROUTES)))
-    _ROUTES[id(episode)] = (episode, horizon_s, geometry)
-    return geometry
 
 
 def episode_command(episode: Episode, style: str, seed: int, held_out: bool) -> str:
@@ -252,10 +236,13 @@ def ask_policy(
     index: int,
     write_prompt=None,
     need_scene: bool = False,
+    route: RouteGeometry | None = None,
 ) -> Asked:
     """Ask ``policy`` at ``state`` with ``executed`` as the driven history: steps 1-4 of the
     module docstring (prompt fields, frame, prompt, answer, parse). A runner error other than an
-    endpoint's is the tick's failure; ``EndpointError`` propagates."""
+    endpoint's is the tick's failure; ``EndpointError`` propagates. ``route``: the episode's
+    ``RouteGeometry`` for a policy whose template has the route section (built here when not
+    given; callers asking every tick pass theirs, built once)."""
     from stylevla.eval.parse import parse_answer
     from stylevla.eval.runners.openai_runner import EndpointError
     from stylevla.export.prompts import bev_prompt, fpv_prompt, has_route_section
@@ -263,8 +250,11 @@ def ask_policy(
 
     write_prompt = write_prompt or (bev_prompt if view == "bev" else fpv_prompt)
     t_start = time.perf_counter()
-    with_route = has_route_section(policy.template)
-    row = prompt_row(episode, state, executed, horizon_s, with_route)
+    if not has_route_section(policy.template):
+        route = None
+    elif route is None:
+        route = RouteGeometry(episode, horizon_s)
+    row = prompt_row(episode, state, executed, horizon_s, route)
     prompt = write_prompt(row, command, policy.template, horizon=horizon_s)
     t_prompt = time.perf_counter()
     scene = None
@@ -302,7 +292,7 @@ def drive_episode(
     views: Views | None = None,
 ) -> DriveResult:
     """Drive ``episode`` with ``policy`` commanded ``style`` (module docstring)."""
-    from stylevla.export.prompts import bev_prompt, fpv_prompt
+    from stylevla.export.prompts import bev_prompt, fpv_prompt, has_route_section
     from stylevla.render.scene import scene_for_instance
 
     own_views = views is None
@@ -313,6 +303,7 @@ def drive_episode(
     tracker = make_tracker(config.tracker)
     command = episode_command(episode, style, config.seed, config.held_out_commands)
     write_prompt = bev_prompt if config.view == "bev" else fpv_prompt
+    route = RouteGeometry(episode, config.horizon_s) if has_route_section(policy.template) else None
     policy.start_episode(episode)
     animator = None
     if config.animate:
@@ -361,7 +352,7 @@ def drive_episode(
         while end is None:
             asked = ask_policy(
                 policy, views, config.view, live, style, command, state, executed, horizon, index,
-                write_prompt, need_scene=animator is not None,
+                write_prompt, need_scene=animator is not None, route=route,
             )  # fmt: skip
             scene, image = asked.scene, asked.image
             record: dict[str, Any] = {

@@ -123,6 +123,10 @@ _COLUMNS = [
     "fpv_path",
     "recovery",
     "recovery_seed",
+    # what the route section is computed from (``dataset.route_rows.ROUTE_COLUMNS``)
+    "planning_problem_id",
+    "source_sha256",
+    "frame",
 ]
 _TOL = 1e-6
 
@@ -734,8 +738,12 @@ def _with_routes(
     without the rows that got none; their number and the scenarios' reasons."""
     from stylevla.dataset.route_rows import route_by_instance
 
-    ids = {row["instance_id"] for row, _ in [*selected, *rec_selected]}
-    routes, failures = route_by_instance(data_dir, ids, workers=workers, on_progress=on_progress)
+    routes, failures = route_by_instance(
+        data_dir,
+        [row for row, _ in [*selected, *rec_selected]],
+        workers=workers,
+        on_progress=on_progress,
+    )
 
     def attach(pairs: list[tuple[dict[str, Any], str]]) -> list[tuple[dict[str, Any], str]]:
         return [

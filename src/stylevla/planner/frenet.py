@@ -202,8 +202,6 @@ class FrenetStylePlanner:
             road_boundary=self.config.road_boundary,
         )
         self.route = RouteGeometry(episode, self.config.horizon_s)
-        self._ref = self.route.ref
-        self._ref_s = self.route.ref_s
         self._road = None
         self.sensor = None
         if self.config.occlusion:
@@ -221,12 +219,12 @@ class FrenetStylePlanner:
 
     # ------------------------------------------------------------------ frames
     def _crop_reference(self, state: EgoState) -> tuple[np.ndarray, int]:
-        i0 = self.route.nearest_index(state.x, state.y)
-        s0 = self._ref_s[i0]
+        route = self.route
+        i0 = route.nearest_index(state.x, state.y)
+        s0 = route.ref_s[i0]
         ahead = max(state.v, 5.0) * self.config.horizon_s * 1.5 + 40.0
-        keep = (self._ref_s >= s0 - 15.0) & (self._ref_s <= s0 + ahead)
-        idx = np.flatnonzero(keep)
-        return self._ref[idx], i0
+        idx = np.flatnonzero((route.ref_s >= s0 - 15.0) & (route.ref_s <= s0 + ahead))
+        return route.ref[idx], i0
 
     @staticmethod
     def _to_local(points: np.ndarray, state: EgoState) -> np.ndarray:
@@ -242,7 +240,7 @@ class FrenetStylePlanner:
     def desired_speed(self, state: EgoState, ref_index: int | None = None) -> float:
         """The velocity-offset term's target from ``state`` (``RouteGeometry.desired_speed``)."""
         if ref_index is None:
-            ref_index = self._crop_reference(state)[1]
+            ref_index = self.route.nearest_index(state.x, state.y)
         return self.route.desired_speed(state.v, ref_index)
 
     # ---------------------------------------------------------------- sampling
@@ -448,7 +446,7 @@ class FrenetStylePlanner:
         table = self.episode.obstacles
         rows, polys = table.footprints(state.time_step, near=(state.x, state.y, r))
         speeds = table.v[rows, state.time_step]
-        ahead = self._ref[ref_index : ref_index + int(r / REF_SPACING) + 1]
+        ahead = self.route.ref[ref_index : ref_index + int(r / REF_SPACING) + 1]
         return OcclusionModel.from_scene(
             np.array([state.x, state.y]),
             polys,
