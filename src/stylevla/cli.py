@@ -674,6 +674,14 @@ def review(data_dir: Path, scenario_id: str) -> None:
     show_default=True,
     help="Processes that load the source files again for --route.",
 )
+@click.option(
+    "--hf/--no-hf",
+    default=True,
+    show_default=True,
+    help="Write the HF datasets Parquet files (hf/). They embed every frame's bytes again "
+    "(images/ are hard links to the renders where the file system allows); nothing in "
+    "StyleVLA reads them, peer trainers read llamafactory/.",
+)
 def export(
     data_dir: Path,
     out: Path,
@@ -692,6 +700,7 @@ def export(
     ambiguity_tol,
     route,
     workers,
+    hf,
 ) -> None:
     """Export instruction data (LLaVA JSON, HF datasets Parquet, LLaMA-Factory/ms-swift layout)."""
     from stylevla.dataset.ambiguity import AMBIGUITY_ADE_M
@@ -736,6 +745,7 @@ def export(
                 ambiguity_tol=AMBIGUITY_ADE_M if ambiguity_tol is None else ambiguity_tol,
                 route_workers=workers,
                 on_route_progress=on_route_progress,
+                hf=hf,
             )
     except ValueError as exc:
         _fail(exc)

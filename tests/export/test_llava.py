@@ -229,6 +229,23 @@ def test_images_are_placed_and_stale_ones_removed(export_data, bev_export):
     assert len(list((out / "images").glob("*.png"))) == len(recs)
 
 
+def test_no_hf_writes_every_other_file_the_same_and_removes_a_stale_hf_folder(
+    export_data, bev_export, tmp_path
+):
+    out, summary = bev_export
+    lean = tmp_path / "lean"
+    hf_path(lean, "train").parent.mkdir(parents=True)
+    hf_path(lean, "train").write_bytes(b"an earlier export's file")
+    lean_summary = export_dataset(export_data.data_dir, lean, hf=False)
+    assert not (lean / "hf").exists()
+    assert lean_summary["settings"]["hf"] is False and summary["settings"]["hf"] is True
+    assert lean_summary["files"]["hf"] is None
+    assert lean_summary["counts"] == summary["counts"]
+    for split in SPLITS:
+        assert _records(lean)[split] == _records(out)[split]
+    assert (lean / "llamafactory" / "dataset_info.json").is_file()
+
+
 def test_hf_parquet_loads_and_its_images_decode(export_data, bev_export, tmp_path):
     from datasets import load_dataset
 

@@ -5,6 +5,12 @@ EXPORT_DIR/ llava_{train,val,test}.json · images/<instance_id>.png · hf/{train
             llamafactory/{dataset_info.json, train.json, val.json, test.json} · export_meta.json
 ```
 Design:
+- ``hf`` (on by default; ``export --no-hf`` turns it off): the HF Parquet files embed every
+  frame's bytes — new disk use, where ``images/`` are hard links to the renders (1.1 GB for
+  the DAgger-3 export of ``docs/closed_loop.md``, 2.5 GB for the corpus FPV train split) — and
+  nothing of this project reads them (the compact model, the evaluation and the peer trainers
+  read the LLaVA / LLaMA-Factory JSON and ``images/``); without them ``hf/`` is removed (a
+  folder of an earlier export would not match these samples) and ``files.hf`` is null;
 - one pass builds one sample per selected instance (kept unless ``include_all``, rendered for
   the view, not on the review reject list, future at least as long as the horizon); every
   format is written from those same samples, so LLaVA, HF and LLaMA-Factory files agree;
@@ -521,6 +527,7 @@ def export_dataset(
     ambiguity_tol: float = AMBIGUITY_ADE_M,
     route_workers: int = 1,
     on_route_progress: Callable[[int, int], None] | None = None,
+    hf: bool = True,
 ) -> dict[str, Any]:
     """Export ``DATA_DIR``'s instances to ``out_dir`` (layout in the module docstring).
 
@@ -543,7 +550,8 @@ def export_dataset(
     (``prompts.ROUTE_TEMPLATE``, ``export --route``) gets each instance's route from the files the
     dataset was built from (``dataset.route_rows``, in ``route_workers`` processes,
     ``on_route_progress(i, n)`` per scenario); instances whose scenario no longer loads are left
-    out, counted (``counts.no_route``) and their reasons kept (``route_failures``). Raises
+    out, counted (``counts.no_route``) and their reasons kept (``route_failures``). ``hf``: write
+    the HF Parquet files (module docstring; False removes ``hf/``). Raises
     ``ValueError`` with a readable message for bad options or when nothing is left to export.
     """
     if split_by not in SPLIT_BY:
@@ -649,7 +657,10 @@ def export_dataset(
         atomic_write_json(
             llava_path(out_dir, split), [_llava_record(s, view, horizon) for s in by_split[split]]
         )
-        _write_hf_split(hf_path(out_dir, split), out_dir, by_split[split])
+        if hf:
+            _write_hf_split(hf_path(out_dir, split), out_dir, by_split[split])
+    if not hf:
+        shutil.rmtree(out_dir / HF_DIR, ignore_errors=True)
     _write_llamafactory(out_dir, view, by_split)
     _write_style_filters(out_dir, [s for s in factual_train if not s["recovery"]], seed)
 
@@ -703,6 +714,7 @@ def export_dataset(
             "recovery_unfiltered": bool(recovery_unfiltered),
             "ambiguity_tol": float(ambiguity_tol),
             "route": has_route_section(template),
+            "hf": bool(hf),
         },
         "route_failures": route_failures,
         "counts": counts,
@@ -715,7 +727,7 @@ def export_dataset(
         },
         "files": {
             "llava": {split: llava_path(out_dir, split).name for split in SPLITS},
-            "hf": {split: f"{HF_DIR}/{split}.parquet" for split in SPLITS},
+            "hf": {split: f"{HF_DIR}/{split}.parquet" for split in SPLITS} if hf else None,
             "llamafactory": f"{LLAMAFACTORY_DIR}/dataset_info.json",
             "images": IMAGES_DIR,
         },
