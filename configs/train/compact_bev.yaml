@@ -18,6 +18,7 @@ modes: 1                  # K answers, the most likely one given, trained winner
 brake_repeat: 1           # draw answers braking harder than brake_decel this often per epoch (closed loop: no gain)
 route_features: false     # read the Route Ahead section (target speed, route): needs `export --route`
 brake_decel: 2.0
+clearance_weight: 0.0     # BEV: intrusion into the listed cars ahead moved on at constant velocity (docs/compact.md)
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4
@@ -29,3 +30,4 @@ logging_steps: 20
 save_steps: 500
 time_limit_min: 15        # the issue's budget on a 2-core CPU; final/ is written either way
 report_to: auto
+keep_cache: false         # keep out_dir/cache (decoded frames) after a finished run

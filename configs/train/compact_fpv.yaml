@@ -23,3 +23,4 @@ logging_steps: 20
 save_steps: 500
 time_limit_min: 15        # the issue's budget on a 2-core CPU; final/ is written either way
 report_to: auto
+keep_cache: false         # keep out_dir/cache (decoded frames) after a finished run

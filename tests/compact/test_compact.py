@@ -53,6 +53,14 @@ def test_training_lowers_the_loss_and_writes_the_run(compact_run):
     assert (compact_run / "train_dynamics.png").stat().st_size > 0
     meta = json.loads((compact_run / "run_meta.json").read_text())
     assert meta["steps"] == 40 and not meta["stopped_early"]
+    assert not (compact_run / "cache").exists()  # the decoded frames go with a finished run
+
+
+def test_keep_cache_keeps_the_decoded_frames_for_a_rerun(compact_export, tmp_path):
+    out = main_train(
+        CONFIG, compact_overrides(compact_export, tmp_path / "kept", keep_cache="true", max_steps=2)
+    )
+    assert list((out / "cache").glob("*.npz"))
 
 
 def test_saved_model_reloads_and_predicts_the_same(compact_run, compact_export, tmp_path):

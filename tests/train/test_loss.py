@@ -327,6 +327,24 @@ def test_regression_variants_weight_the_regression_half_alone():
     assert full.uncertainty.w_reg.grad is not None and full.uncertainty.w_ce.grad is None
 
 
+def test_an_extra_physics_term_joins_the_regression_total_under_its_precision():
+    torch.manual_seed(0)
+    pred, target = torch.randn(2, 6, 5), torch.randn(2, 6, 5)
+    reg = HybridLoss(LossConfig.from_variant("reg"))
+    with torch.no_grad():
+        reg.uncertainty.w_reg.fill_(0.7)
+    extra = torch.tensor(0.25)
+    loss, logs = reg(pred_states=pred, target_states=target, extra_reg=extra)
+    total = reg_loss(pred, target) + 0.25
+    torch.testing.assert_close(loss, 0.5 * (torch.exp(torch.tensor(-0.7)) * total + 0.7))
+    assert logs["loss_reg_total"] == pytest.approx(float(total))
+    with pytest.raises(ValueError, match="extra_reg"):
+        HybridLoss(LossConfig.from_variant("ce"))(
+            logits=torch.randn(1, 3, V), labels=torch.zeros(1, 3, dtype=torch.long),
+            extra_reg=extra,
+        )  # fmt: skip
+
+
 def test_missing_inputs_raise():
     loss_fn = HybridLoss()
     with pytest.raises(ValueError):

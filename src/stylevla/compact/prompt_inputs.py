@@ -69,6 +69,8 @@ GOAL_FEATURES = 14
 LEAD_FEATURES = 6
 #: Route: present, target speed (m/s), then (x, y) of the route at each ``ROUTE_AHEAD_M`` (m).
 ROUTE_FEATURES = 2 + 2 * len(ROUTE_AHEAD_M)
+#: Index of the first agent slot in the state vector (the history block comes first).
+AGENT_BLOCK_START = HISTORY_STEPS * HISTORY_FEATURES
 #: History, agents and goal: the state vector of models trained without the lead block.
 BASE_STATE_DIM = HISTORY_STEPS * HISTORY_FEATURES + MAX_AGENTS * AGENT_FEATURES + GOAL_FEATURES
 #: History, agents, goal and the lead block: a model's ``state_dim`` is this or ``BASE_STATE_DIM``.
@@ -236,7 +238,7 @@ def state_vectors(
     one length are handled as one array (a batch of prompts from one template)."""
     n = len(inputs)
     out = np.zeros((n, STATE_VECTOR_DIM), dtype=np.float32)
-    h_end = HISTORY_STEPS * HISTORY_FEATURES
+    h_end = AGENT_BLOCK_START
     lengths = {len(p.history) for p in inputs}
     if len(lengths) == 1:
         out[:, :h_end] = _history_block(np.stack([p.history for p in inputs]))
@@ -260,7 +262,7 @@ def state_vectors(
 
 def _mirror_signs() -> np.ndarray:
     signs = np.ones(STATE_VECTOR_DIM, dtype=np.float32)
-    h_end = HISTORY_STEPS * HISTORY_FEATURES
+    h_end = AGENT_BLOCK_START
     signs[1:h_end:HISTORY_FEATURES] = -1.0  # history y
     signs[4:h_end:HISTORY_FEATURES] = -1.0  # history heading
     a_end = h_end + MAX_AGENTS * AGENT_FEATURES

@@ -12,7 +12,8 @@ Design:
   uninterrupted one would, and ablation variants see the same data in the same order;
 - ``RUN_DIR``: ``checkpoints/checkpoint-N/`` (model, loss weights, optimiser, scheduler, RNG,
   step), ``final/`` (what ``compact:RUN_DIR`` loads), ``train_log.jsonl`` (+ TensorBoard under
-  ``logs/``), ``train_dynamics.png``, ``normalizer.json``, ``embeddings.json``;
+  ``logs/``), ``train_dynamics.png``, ``normalizer.json``, ``embeddings.json``; the decoded
+  frames' cache ``cache/`` only while the run needs it (``keep_cache``);
 - the cruise gate (``model.cruise_gate``) is trained with binary cross-entropy against "the
   answer keeps its speed exactly" (``cruise_mask``), added to the hybrid loss with weight
   ``gate_weight`` and logged as ``loss_gate``; the regression is trained on every sample;
@@ -23,6 +24,14 @@ Design:
 - ``brake_repeat``: the samples whose answer brakes harder than ``brake_decel`` are drawn that
   many times per epoch (``epoch_pool``; the epoch is longer by the repeats, its order still
   seeded by (seed, e)), so the rare hard braking weighs more without a loss of its own;
+- ``clearance_weight``: that times the batch mean of ``clearance.clearance_penalty`` (the
+  answer's intrusion into the listed cars ahead, moved on at constant velocity) joins PIKC in
+  the regression's total, under the same learned precision (logged as ``loss_clearance``; 0 by
+  default). Added beside the hybrid loss instead (weight 0.2, squared throughout), it drove
+  the regression's learned log-variance to 2.8 where it ends at −0.9 without it (validation
+  ADE 3.75 m: the answers stopped short of every car, the regression weighed down to 6 %);
+  ``val_overlap`` each epoch is the share of validation answers with any intrusion
+  (``clearance.overlap_share``);
 - ``time_limit_min`` stops a run at a wall-clock budget and still writes ``final/`` (the
   issue's "trained on this CPU in ≤ 15 minutes" is a setting, not a hope);
 - style heads (``style_heads``, ``model.CompactVLA``): the hybrid loss is taken over every
@@ -49,6 +58,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 import torch
 
+from stylevla.compact.clearance import clearance_penalty, overlap_share
 from stylevla.compact.data import CompactSplit, load_split
 from stylevla.compact.model import (
     CURRENT_ACCEL_INDEX,
@@ -144,6 +154,9 @@ class CompactConfig:
     #: car is rare in the data and is what closed-loop collisions lack (docs/closed_loop.md)
     brake_repeat: int = 1
     brake_decel: float = 2.0
+    #: weight of the clearance term (``compact.clearance``): the answer's intrusion into the
+    #: listed cars ahead moved on at constant velocity, in the regression's total beside PIKC
+    clearance_weight: float = 0.0
     #: the residual normaliser's statistics per (step, component), or per component pooled
     #: over the steps (errors then weigh the same in metres at every step)
     normalize_per_step: bool = True
@@ -157,6 +170,9 @@ class CompactConfig:
     report_to: Literal["auto", "none", "tensorboard"] = "auto"
     resume_from_checkpoint: str | None = None  #: a ``checkpoint-N`` dir, or "last"
     cache_dir: str | None = None  #: decoded-frame cache (default: out_dir/cache)
+    #: keep ``out_dir/cache`` after a finished run (1-3 GB at corpus scale); a run stopped by
+    #: ``time_limit_min`` and an explicit ``cache_dir`` (the ablation's shared one) are kept
+    keep_cache: bool = False
 
     def __post_init__(self) -> None:
         if self.model != COMPACT_MODEL:
@@ -175,6 +191,8 @@ class CompactConfig:
                 f"brake_repeat must be >= 1 and brake_decel > 0, got {self.brake_repeat}, "
                 f"{self.brake_decel}"
             )
+        if not (self.clearance_weight >= 0.0 and math.isfinite(self.clearance_weight)):
+            raise ValueError(f"clearance_weight must be >= 0, got {self.clearance_weight}")
         if not 0.0 <= self.style_other_share <= 1.0:
             raise ValueError(f"style_other_share must be in [0, 1], got {self.style_other_share}")
         if self.style_targets not in ("all", "own"):
@@ -538,6 +556,7 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
         val.current.numpy().astype(np.float64),
     )
     out = {f"val_{k}": float(np.mean(m[k])) for k in ("ade", "fde", "psr", "mr", "kce")}
+    out["val_overlap"] = overlap_share(pred, val.states)
     if gate is not None:
         out["val_cruise_acc"] = float(((gate > 0).float() == val.cruise).float().mean())
     if logits is not None:
@@ -585,6 +604,11 @@ def check_export_view(cfg: CompactConfig) -> None:
         raise ValueError(
             f"route_features: true needs prompts with the route section, and {cfg.export_dir} "
             "has none: export it with `stylevla export ... --route`"
+        )
+    if cfg.clearance_weight > 0 and cfg.view == "fpv":
+        raise ValueError(
+            "clearance_weight > 0 reads the prompt's agent table, which FPV prompts do not "
+            "have (the term would be 0): train it on a BEV export"
         )
 
 
@@ -699,13 +723,21 @@ def train_compact(
             phys = _decoded(model, norm, pred, rows.prior, rows.states, rows.speeds, rows.yaw_rates)
             if model.config.decoder != "states":  # the loss reads normalised residual states
                 pred = norm.normalize(phys - rows.prior).float()
+            clearance = (
+                cfg.clearance_weight * clearance_penalty(phys, rows.states).mean()
+                if cfg.clearance_weight > 0
+                else None
+            )
             loss, logs = loss_fn(
                 pred_states=pred,
                 target_states=target_norm,
                 current_state=rows.current,
                 pred_states_phys=phys,
+                extra_reg=clearance,
             )
             logs = {**logs, "loss_hybrid": logs["loss_total"]}
+            if clearance is not None:
+                logs["loss_clearance"] = float(clearance.detach())
             for name, term in extra.items():
                 loss = loss + term
                 logs[name] = float(term.detach())
@@ -764,6 +796,8 @@ def train_compact(
     model.eval()
     save_model(run_dir / FINAL_DIR, model, norm, encoder, cfg)
     plot_train_dynamics(read_log(log_path), run_dir / FIGURE_NAME)
+    if not (cfg.keep_cache or cfg.cache_dir or stopped_early):
+        shutil.rmtree(cache, ignore_errors=True)
     atomic_write_json(
         run_dir / "run_meta.json",
         {

@@ -296,6 +296,7 @@ class HybridLoss(nn.Module):
         num_items_in_batch: int | Tensor | None = None,
         num_samples_in_batch: int | Tensor | None = None,
         pred_states_phys: Tensor | None = None,
+        extra_reg: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Combine the configured terms.
 
@@ -307,7 +308,10 @@ class HybridLoss(nn.Module):
         whole optimiser step make accumulated micro-batch losses sum to the full-batch loss;
         with them the logged values are this micro-batch's share. ``pred_states_phys``: the
         physical predictions for PIKC when the caller has them (e.g. a residual model adds its
-        prior); otherwise ``denormalise(pred_states)``.
+        prior); otherwise ``denormalise(pred_states)``. ``extra_reg``: a caller's own physics
+        term (already weighted, e.g. the compact model's clearance term) added to
+        ``L_reg,total`` beside PIKC, so the learned precision ``e^{-w_reg}`` weighs it with the
+        regression instead of trading one against the other.
         """
         cfg = self.config
         l_ce = l_reg = l_pikc = None
@@ -347,6 +351,10 @@ class HybridLoss(nn.Module):
             l_reg_total = (l_reg if l_reg is not None else 0.0) + (
                 cfg.pikc_weight * l_pikc if l_pikc is not None else 0.0
             )
+            if extra_reg is not None:
+                l_reg_total = l_reg_total + extra_reg
+        elif extra_reg is not None:
+            raise ValueError("extra_reg needs a regression term (REG or PIKC) to join")
 
         if l_ce is not None and l_reg_total is not None:
             batch = pred_states.shape[0]
