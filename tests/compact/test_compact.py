@@ -125,6 +125,8 @@ def test_the_fpv_config_trains_on_fpv_frames_and_answers_valid_trajectories(
     )
     cfg = json.loads((out / "final" / "compact_config.json").read_text())
     assert cfg["view"] == "fpv" and cfg["export_dir"] == str(compact_fpv_export)
+    logged = [r for r in read_log(out / "train_log.jsonl") if "val_ade" in r]
+    assert logged and not any("val_overlap" in r for r in logged)  # no agent table to read
     samples = load_samples(compact_fpv_export, "test")
     assert samples and all("fpv" in str(s.image_path) for s in samples)
     runner = CompactRunner(out)

@@ -31,7 +31,7 @@ Design:
   the regression's learned log-variance to 2.8 where it ends at −0.9 without it (validation
   ADE 3.75 m: the answers stopped short of every car, the regression weighed down to 6 %);
   ``val_overlap`` each epoch is the share of validation answers with any intrusion
-  (``clearance.overlap_share``);
+  (``clearance.overlap_share``; not logged where the prompts list no agents, FPV);
 - ``time_limit_min`` stops a run at a wall-clock budget and still writes ``final/`` (the
   issue's "trained on this CPU in ≤ 15 minutes" is a setting, not a hope);
 - style heads (``style_heads``, ``model.CompactVLA``): the hybrid loss is taken over every
@@ -58,7 +58,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 import torch
 
-from stylevla.compact.clearance import clearance_penalty, overlap_share
+from stylevla.compact.clearance import agent_slots, clearance_penalty, overlap_share
 from stylevla.compact.data import CompactSplit, load_split
 from stylevla.compact.model import (
     CURRENT_ACCEL_INDEX,
@@ -556,7 +556,8 @@ def _val_metrics(model, norm, val: _Tensors | None) -> dict[str, float]:
         val.current.numpy().astype(np.float64),
     )
     out = {f"val_{k}": float(np.mean(m[k])) for k in ("ade", "fde", "psr", "mr", "kce")}
-    out["val_overlap"] = overlap_share(pred, val.states)
+    if bool((agent_slots(val.states)[..., 0] > 0.5).any()):  # FPV prompts list no agents
+        out["val_overlap"] = overlap_share(pred, val.states)
     if gate is not None:
         out["val_cruise_acc"] = float(((gate > 0).float() == val.cruise).float().mean())
     if logits is not None:
