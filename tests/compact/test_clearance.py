@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from stylevla.compact.clearance import clearance_penalty, overlap_share, overlaps
+from stylevla.compact.clearance import clearance_penalty, intrusions, overlap_share
 from stylevla.compact.prompt_inputs import state_vectors
 from stylevla.constants import EGO_LENGTH
 from stylevla.experiments.runs import main_train
@@ -46,8 +46,8 @@ def test_an_answer_into_a_stopped_car_overlaps_and_one_stopping_before_it_does_n
     states = _states({"x": 20.0, "y": 0.0, "v": 0.0, "heading": 0.0})
     drive_on = _answer(10.0 * TIMES)  # 10 m/s for 3 s: through the car at 20 m
     brake = _answer(np.minimum(10.0 * TIMES - 1.5 * TIMES**2, 12.0))  # stops at 12 m
-    assert overlaps(drive_on, states)[0, 0].tolist()[:2] == [0.0, 0.0]  # 5 and 10 m: clear
-    assert float(overlaps(drive_on, states)[0, 0, 3]) > 1.0  # at 20 m: well inside
+    assert intrusions(drive_on, states)[0, 0].tolist()[:2] == [0.0, 0.0]  # 5 and 10 m: clear
+    assert float(intrusions(drive_on, states)[0, 0, 3]) > 1.0  # at 20 m: well inside
     assert float(clearance_penalty(drive_on, states)[0]) > 1.0
     assert float(clearance_penalty(brake, states)[0]) == 0.0
     assert overlap_share(torch.cat([drive_on, brake]), states.repeat(2, 1)) == 0.5
@@ -60,7 +60,7 @@ def test_a_car_ahead_at_the_same_speed_and_one_in_the_next_lane_are_clear():
     assert float(clearance_penalty(answer, same_speed)[0]) == 0.0
     assert float(clearance_penalty(answer, next_lane)[0]) == 0.0
     slower = _states({"x": 8.0, "y": 0.0, "v": 8.0, "heading": 0.0})  # 3.5 m gap, closing 2 m/s
-    depth = overlaps(answer, slower)[0, 0]
+    depth = intrusions(answer, slower)[0, 0]
     assert depth[:3].tolist() == [0.0, 0.0, 0.0]  # the gap lasts 1.75 s
     assert depth[5] == pytest.approx(6.0 - (8.0 - 0.5 * 4.5 - 0.5 * EGO_LENGTH), abs=1e-4)
 
@@ -83,7 +83,7 @@ def test_the_gradient_moves_the_answer_back_from_the_car():
     grad_x = answer.grad[0, :, 0]
     assert (grad_x >= 0).all() and float(grad_x.sum()) > 0  # descent lowers x: it brakes
     deep = _answer(np.array([5.0, 10.0, 14.0, 17.0, 19.0, 20.0]))  # up to 9.5 m into the car
-    assert float(overlaps(deep, states)[0, 0, 3]) > float(overlaps(deep, states)[0, 0, 2]) > 0
+    assert float(intrusions(deep, states)[0, 0, 3]) > float(intrusions(deep, states)[0, 0, 2]) > 0
 
 
 def test_a_clearance_run_logs_the_term_and_the_validation_overlap(compact_export, tmp_path):

@@ -47,9 +47,8 @@ import math
 import torch
 from torch import Tensor
 
-from stylevla.compact.prompt_inputs import AGENT_BLOCK_START, AGENT_FEATURES
+from stylevla.compact.prompt_inputs import agent_slots
 from stylevla.constants import EGO_LENGTH, EGO_WIDTH
-from stylevla.dataset.instance import MAX_AGENTS
 from stylevla.kinematics import FUTURE_DT
 
 #: Intrusion (m) up to which the term is squared, linear beyond.
@@ -58,14 +57,7 @@ HUBER_M = 1.0
 SAME_WAY_RAD = math.pi / 4
 
 
-def agent_slots(states: Tensor) -> Tensor:
-    """(B, MAX_AGENTS, AGENT_FEATURES) agent slots of raw state vectors (``prompt_inputs``:
-    present, x, y, v, cos h, sin h, length, width, type one-hot; ego frame)."""
-    end = AGENT_BLOCK_START + MAX_AGENTS * AGENT_FEATURES
-    return states[:, AGENT_BLOCK_START:end].reshape(len(states), MAX_AGENTS, AGENT_FEATURES)
-
-
-def overlaps(answer: Tensor, states: Tensor) -> Tensor:
+def intrusions(answer: Tensor, states: Tensor) -> Tensor:
     """(B, MAX_AGENTS, T) intrusion (m, >= 0) of each answer state (``answer`` (B, T, 5)
     physical ``[x, y, v, a, heading]`` at 0.5 s, 1.0 s, ...) into each listed agent ahead and
     driving the ego's way, moved on at constant velocity (module docstring); 0 for other and
@@ -89,7 +81,7 @@ def overlaps(answer: Tensor, states: Tensor) -> Tensor:
 def clearance_penalty(answer: Tensor, states: Tensor) -> Tensor:
     """(B,) the clearance term per sample: intrusions squared up to ``HUBER_M``, linear beyond,
     summed over agents and marks (module docstring)."""
-    depth = overlaps(answer, states)
+    depth = intrusions(answer, states)
     huber = torch.where(depth <= HUBER_M, depth**2, HUBER_M * (2.0 * depth - HUBER_M))
     return huber.sum(dim=(1, 2))
 
@@ -99,5 +91,5 @@ def overlap_share(answer: Tensor, states: Tensor, tol_m: float = 0.0) -> float:
     constant velocity, at some 2 Hz mark."""
     if len(answer) == 0:
         return float("nan")
-    hit = (overlaps(answer, states) > tol_m).flatten(1).any(dim=1)
+    hit = (intrusions(answer, states) > tol_m).flatten(1).any(dim=1)
     return float(hit.float().mean())

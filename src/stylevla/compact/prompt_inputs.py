@@ -155,6 +155,14 @@ def _agent_blocks(inputs: Sequence[ParsedPrompt]) -> np.ndarray:
     return out.reshape(len(inputs), -1)
 
 
+def agent_slots(states):
+    """(N, MAX_AGENTS, AGENT_FEATURES) view of the agent slots of (N, ``STATE_VECTOR_DIM``) state
+    vectors (numpy or torch): present, x, y, v, cos h, sin h, length, width, type one-hot, in
+    the ego frame, as ``_agent_blocks`` writes them."""
+    end = AGENT_BLOCK_START + MAX_AGENTS * AGENT_FEATURES
+    return states[:, AGENT_BLOCK_START:end].reshape(len(states), MAX_AGENTS, AGENT_FEATURES)
+
+
 def prior_yaw_rates(parsed: Sequence[ParsedPrompt]) -> np.ndarray:
     """(N,) yaw rates of the motion prior: each history's fitted rate, bounded by
     ``MAX_PRIOR_YAW_RATE`` (one array call when the histories have one length)."""

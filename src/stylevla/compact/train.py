@@ -58,7 +58,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 import torch
 
-from stylevla.compact.clearance import agent_slots, clearance_penalty, overlap_share
+from stylevla.compact.clearance import clearance_penalty, overlap_share
 from stylevla.compact.data import CompactSplit, load_split
 from stylevla.compact.model import (
     CURRENT_ACCEL_INDEX,
@@ -70,7 +70,12 @@ from stylevla.compact.model import (
     decode_states,
     motion_prior,
 )
-from stylevla.compact.prompt_inputs import BASE_STATE_DIM, LEAD_STATE_DIM, MIRROR_SIGNS
+from stylevla.compact.prompt_inputs import (
+    BASE_STATE_DIM,
+    LEAD_STATE_DIM,
+    MIRROR_SIGNS,
+    agent_slots,
+)
 from stylevla.compact.text import EMBEDDINGS_NAME, CommandEncoder
 from stylevla.dataset.store import atomic_write_json
 from stylevla.eval.metrics import per_sample_metrics
