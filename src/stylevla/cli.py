@@ -12,7 +12,7 @@ from typing import NoReturn
 import click
 from rich.console import Console
 
-from stylevla.constants import DEFAULT_API_KEY_ENV
+from stylevla.constants import DEFAULT_API_KEY_ENV, OBSTACLE_PREDICTIONS
 
 #: Tables (Table II, separability) need ~110 columns; pipes and `make` report 80.
 console = Console(width=max(shutil.get_terminal_size((120, 24)).columns, 110))
@@ -219,6 +219,25 @@ def _build_limits() -> tuple[float, float]:
     help="Skip the occlusion-aware cost terms (phantom risk, visibility).",
 )
 @click.option(
+    "--prediction",
+    type=click.Choice(OBSTACLE_PREDICTIONS),
+    default="log",
+    show_default=True,
+    help="What the planner checks its candidates against: the other road users' recorded "
+    "futures (log) or their present moved on at constant speed and heading, which is all the "
+    "prompt tells a model (constant-velocity); executed ticks are always checked against the "
+    "log (docs/dataset.md).",
+)
+@click.option(
+    "--prediction-headway",
+    type=click.FloatRange(0),
+    default=1.0,
+    show_default=True,
+    help="With --prediction constant-velocity: the headway in seconds that each moving road "
+    "user's predicted box reaches back by the horizon's end (0: the bare prediction, which "
+    "tailgates).",
+)
+@click.option(
     "--recovery",
     type=click.IntRange(0),
     default=0,
@@ -274,6 +293,8 @@ def build(
     seed,
     limit,
     no_occlusion,
+    prediction,
+    prediction_headway,
     recovery,
     recovery_drivers,
     recovery_view,
@@ -310,6 +331,8 @@ def build(
             end_times=end_times,
             seed=seed,
             occlusion=not no_occlusion,
+            prediction=prediction,
+            prediction_headway_s=prediction_headway,
             recovery=recovery,
             recovery_drivers=tuple(recovery_drivers),
             recovery_view=recovery_view,
@@ -1060,6 +1083,22 @@ class _DriveModelOption(click.Option):
 )
 @click.option("--no-animations", is_flag=True, help="Do not write the episodes' BEV animations.")
 @click.option(
+    "--planner-prediction",
+    type=click.Choice(OBSTACLE_PREDICTIONS),
+    default="log",
+    show_default=True,
+    help="For a planner: model, what it checks its candidates against: the recorded futures "
+    "of the other road users, or their present moved on at constant velocity (as build "
+    "--prediction); the reference planner always uses the log.",
+)
+@click.option(
+    "--planner-prediction-headway",
+    type=click.FloatRange(0),
+    default=1.0,
+    show_default=True,
+    help="Its headway in seconds (as build --prediction-headway).",
+)
+@click.option(
     "--reference",
     "reference_dir",
     type=_Folder("drive run"),
@@ -1112,6 +1151,8 @@ def drive(
     max_seconds,
     held_out_commands,
     no_animations,
+    planner_prediction,
+    planner_prediction_headway,
     reference_dir,
     workers,
     executor,
@@ -1153,7 +1194,11 @@ def drive(
         held_out_commands=held_out_commands,
         seed=seed,
         animate=not no_animations,
+        planner_prediction=planner_prediction,
+        planner_prediction_headway_s=planner_prediction_headway,
     )
+    if planner_prediction != "log" and not model.startswith("planner:"):
+        raise click.UsageError("--planner-prediction applies to planner: models only")
     options = {"base_url": base_url, "api_key_env": api_key_env}
     for key, value in (
         ("temperature", temperature),

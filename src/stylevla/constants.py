@@ -29,3 +29,8 @@ EGO_WIDTH = 1.61
 #: (m; ``scenarios.route_ahead``, ``export.prompts.ROUTE_TEMPLATE``): the next junction's turn at
 #: urban speeds (10, 20 m) and the road's course at motorway speeds (40 m).
 ROUTE_AHEAD_M: tuple[float, ...] = (10.0, 20.0, 40.0)
+
+#: How the planner may foresee the other road users (``planner.frenet.PlannerConfig.prediction``;
+#: ``build --prediction``, ``drive --planner-prediction``): their recorded futures, or their
+#: present moved on at constant velocity (what the prompt tells a model).
+OBSTACLE_PREDICTIONS: tuple[str, ...] = ("log", "constant-velocity")

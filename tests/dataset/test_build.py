@@ -97,6 +97,15 @@ def test_a_square_grid_build_records_no_grid_keys_and_bad_counts_are_refused():
         BuildConfig(end_times=1)
 
 
+def test_a_prediction_build_records_it_and_plans_with_it():
+    assert "prediction" not in FAST.to_json()  # a log build's manifest is the same as before
+    cv = BuildConfig(prediction="constant-velocity")
+    assert cv.to_json()["prediction"] == "constant-velocity"
+    assert cv.planner_config().prediction == "constant-velocity"
+    with pytest.raises(ValueError, match="unknown prediction"):
+        BuildConfig(prediction="oracle")
+
+
 def test_the_build_plans_with_its_sampling_grid():
     grid = BuildConfig(samples=1680, velocities=30, end_times=7).planner_config().grid_sizes()
     assert grid == (7, 30, 8) and FAST.planner_config().grid_sizes() == (4, 5, 5)

@@ -144,3 +144,36 @@ def test_a_compact_model_drives_only_in_the_view_it_was_trained_on(straight_road
     with pytest.raises(DriveError, match=f"trained on {trained.upper()} frames but --view"):
         drive([str(road)], "compact:pretrained", out, config, styles=("comfort",), workers=0)
     assert not (out / EPISODES_NAME).exists()
+
+
+def test_a_planner_that_predicts_at_constant_velocity_is_scored_against_the_log_planner(
+    straight_road, tmp_path
+):
+    road = str(straight_road("road.xml"))
+    one = ("default",)
+    cv = DriveConfig(animate=False, max_seconds=4.0, planner_prediction="constant-velocity")
+    drive([road], "planner:commanded", tmp_path / "log", QUICK, styles=one, workers=0)
+    drive([road], "planner:commanded", tmp_path / "cv", cv, styles=one, workers=0)
+    log, own = read_episodes(tmp_path / "log")[0], read_episodes(tmp_path / "cv")[0]
+    assert own["reference"] == log["reference"]  # the reference knows the log
+    meta = json.loads((tmp_path / "cv" / "drive_meta.json").read_text())
+    assert meta["config"]["planner_prediction"] == "constant-velocity"
+    report = (tmp_path / "cv" / "report.md").read_text()
+    assert "foresees the others by constant-velocity (headway 1.0 s)" in report
+    assert "foresees" not in (tmp_path / "log" / "report.md").read_text()
+    assert "planner_prediction" not in QUICK.to_json()  # older runs resume unchanged
+    with pytest.raises(DriveError, match="other settings"):
+        drive([road], "planner:commanded", tmp_path / "log", cv, styles=one, workers=0)
+
+
+def test_planner_prediction_is_refused_for_models_that_are_not_the_planner(straight_road):
+    from click.testing import CliRunner
+
+    from stylevla.cli import main
+
+    result = CliRunner().invoke(
+        main,
+        ["drive", str(straight_road("road.xml")), "--model", "baseline:ctra", "--out", "x",
+         "--planner-prediction", "constant-velocity"],
+    )  # fmt: skip
+    assert result.exit_code == 2 and "planner: models only" in result.output

@@ -125,3 +125,20 @@ def test_scenarios_whose_route_starts_at_the_ego_plan(case, tmp_path):
         rows, summaries = rollout_rows(ep, PlannerConfig(samples=100, occlusion=False))
         assert rows and {r["style"] for r in rows if r["step"] == 0} == set(STYLES)
         assert all(s.steps > 0 for s in summaries)
+
+
+def test_a_constant_velocity_planner_that_runs_into_a_logged_car_ends_collided(straight_road):
+    """A car that appears 8 m ahead 0.3 s in: the log-knowing planner sees at the start that no
+    candidate gets past it ("collision", no instance), a present-only planner plans one step
+    through the empty lane and its executed tick is stopped by the log check."""
+    ends = {}
+    for prediction in ("log", "constant-velocity"):
+        ep = load_episodes(straight_road())[0][0]
+        table = ep.obstacles
+        table.x[0, :3] = np.nan
+        table.x[0, 3:] = ep.initial.x + 8.0
+        table.v[0, 3:] = 0.0
+        config = PlannerConfig(occlusion=False, prediction=prediction)
+        rows, summaries = rollout_rows(ep, config, styles=("default",))
+        ends[prediction] = (summaries[0].end_reason, len(rows))
+    assert ends == {"log": ("collision", 0), "constant-velocity": ("collided", 1)}

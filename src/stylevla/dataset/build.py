@@ -120,6 +120,12 @@ class BuildConfig:
     end_times: int | None = None
     seed: int = 0
     occlusion: bool = True
+    #: How the planner foresees the other road users (``PlannerConfig.prediction``): "log"
+    #: (their recorded futures) or "constant-velocity" (their present moved on, as a model
+    #: that reads the prompt can foresee them).
+    prediction: str = "log"
+    #: Its headway [s] (``PlannerConfig.prediction_headway_s``), recorded with it.
+    prediction_headway_s: float = 1.0
     #: Recovery rollouts per planning problem (``planner.recovery``): K more rollouts of every
     #: style with noise in the executed motion, the planner labelling each state reached.
     recovery: int = 0
@@ -153,6 +159,8 @@ class BuildConfig:
             velocities=self.velocities,
             n_end_times=PlannerConfig.n_end_times if self.end_times is None else self.end_times,
             occlusion=self.occlusion,
+            prediction=self.prediction,
+            prediction_headway_s=self.prediction_headway_s,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -161,6 +169,8 @@ class BuildConfig:
         for key in ("velocities", "end_times"):  # unset: the manifest is the same as before
             if d[key] is None:
                 del d[key]
+        if self.prediction == "log":  # the manifest of a build without it is the same as before
+            del d["prediction"], d["prediction_headway_s"]
         if not self.recovery:  # the manifest of a build without them is the same as before
             del d["recovery"]
         if self.recovery_drivers:

@@ -110,6 +110,10 @@ class LookaheadPlanner:
         return self._planner.world
 
     @property
+    def config(self) -> PlannerConfig:
+        return self._planner.config
+
+    @property
     def route(self):
         """The rollout's ``RouteGeometry`` (the planner's own: the route section of a prompt)."""
         return self._planner.route

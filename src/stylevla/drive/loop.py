@@ -71,6 +71,11 @@ class DriveConfig:
     samples: int = 400
     occlusion: bool = True
     animate: bool = True
+    #: What a ``planner:`` model checks its candidates against (``PlannerConfig.prediction``);
+    #: the reference planner always knows the log.
+    planner_prediction: str = "log"
+    #: Its headway [s] (``PlannerConfig.prediction_headway_s``; with constant-velocity only).
+    planner_prediction_headway_s: float = 1.0
 
     def __post_init__(self) -> None:
         from stylevla.drive.agents import AGENT_MODES
@@ -86,16 +91,26 @@ class DriveConfig:
             raise ValueError(f"unknown tracker {self.tracker!r}; choose from {', '.join(TRACKERS)}")
         if not self.max_seconds > 0:
             raise ValueError(f"the time limit must be positive, got {self.max_seconds}")
+        self.planner_config(self.planner_prediction)  # an unknown prediction fails here
 
-    def planner_config(self):
+    def planner_config(self, prediction: str = "log"):
+        """The planner's settings: the reference's (``prediction`` "log"), or a ``planner:``
+        model's (``planner_config(config.planner_prediction)``)."""
         from stylevla.planner.frenet import PlannerConfig
 
         return PlannerConfig(
-            horizon_s=self.horizon_s, samples=self.samples, occlusion=self.occlusion
+            horizon_s=self.horizon_s,
+            samples=self.samples,
+            occlusion=self.occlusion,
+            prediction=prediction,
+            prediction_headway_s=self.planner_prediction_headway_s,
         )
 
     def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if d["planner_prediction"] == "log":  # runs driven before it existed resume unchanged
+            del d["planner_prediction"], d["planner_prediction_headway_s"]
+        return d
 
 
 def episode_id(episode: Episode, style: str) -> str:

@@ -204,8 +204,15 @@ def drive_report_markdown(metrics: Mapping[str, Any]) -> str:
             + " |"
         )
     reactive = metrics.get("reactive") or {}
+    prediction = cfg.get("planner_prediction")
+    foresees = (
+        ""
+        if prediction is None
+        else f"; it foresees the others by {prediction} "
+        f"(headway {cfg.get('planner_prediction_headway_s')} s), the reference by the log"
+    )
     parts = [
-        f"# Closed loop: {metrics.get('model')}\n",
+        f"# Closed loop: {metrics.get('model')}{foresees}\n",
         f"View {cfg.get('view')}, agents {cfg.get('agents')}, tracker {cfg.get('tracker')}, "
         f"horizon {cfg.get('horizon_s')} s, time limit {cfg.get('max_seconds')} s, "
         f"{'held-out' if cfg.get('held_out_commands') else 'training'} command paraphrases; "

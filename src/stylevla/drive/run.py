@@ -202,11 +202,12 @@ def _worker_policy(spec: DriveSpec):
     if _WORKER.get("spec") != (spec.model, repr(spec.runner_options)):
         _WORKER.clear()
         planner_config = spec.config.planner_config()
+        own = spec.config.planner_config(spec.config.planner_prediction)
         _WORKER["spec"] = (spec.model, repr(spec.runner_options))
-        _WORKER["policy"] = make_policy(spec.model, planner_config, **spec.runner_options)
+        _WORKER["policy"] = make_policy(spec.model, own, **spec.runner_options)
         _WORKER["reference"] = (
             None
-            if spec.model == f"planner:{COMMANDED}"
+            if spec.model == f"planner:{COMMANDED}" and own == planner_config
             else PlannerPolicy(COMMANDED, planner_config)
         )
     return _WORKER["policy"], _WORKER["reference"]

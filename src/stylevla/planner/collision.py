@@ -7,6 +7,20 @@ time-variant box sequence only when a style asks for it; the caller checks candi
 and stops at the first free one, since building one candidate costs ~0.1 ms. A map whose road
 boundary cannot be built is planned without the off-road check, never silently: the reason is
 logged, kept as ``boundary_error`` and recorded with every episode of it (``EpisodeSummary``).
+
+The occupancies are the logged ones by default: the planner then avoids where each obstacle
+*will* be. ``constant_velocity_obstacles`` builds, for one planning step, what an ego that knows
+only the present would expect instead: every obstacle present at the step moved on from its
+current state at constant speed along its heading (``kinematics.constant_velocity_positions``,
+the model the prompt's agent list implies), static ones as they are, obstacles that appear
+later not at all (``PlannerConfig.prediction``; docs/closed_loop.md). Only obstacles that can
+reach the ego's box within the horizon are added. A planner that checks against the bare
+prediction tailgates: its cheapest free candidate ends just behind a car ahead, and when that
+car brakes, 0.5 s later no candidate is free (in closed loop it collided in 23.8 % of 265
+episodes, the log-knowing planner in 0.4 %; 4.5 % with a 1 s headway). So each moving
+obstacle's predicted box also reaches back a headway behind it, its speed times ``headway_s``
+times t / horizon: nothing at the first step (a state that starts close behind a car still has
+candidates), the whole headway at the horizon (the ego must have opened the gap by then).
 """
 
 from __future__ import annotations
@@ -17,7 +31,12 @@ import warnings
 import numpy as np
 from commonroad.scenario.scenario import Scenario
 
+from stylevla.kinematics import constant_velocity_positions
 from stylevla.scenarios.load import ObstacleTable
+
+#: Reach [m] added to both movers' distances when choosing which obstacles a constant-velocity
+#: prediction must hold: the two boxes' half diagonals with room to spare.
+_PREDICTION_MARGIN_M = 20.0
 
 
 class CollisionWorld:
@@ -75,6 +94,55 @@ class CollisionWorld:
             tvo.append_obstacle(pycrcc.RectOBB(hl, hw, float(h), float(x), float(y)))
         return tvo
 
+    def constant_velocity_obstacles(
+        self,
+        table: ObstacleTable,
+        time_step: int,
+        n_steps: int,
+        dt: float,
+        ego_xy: tuple[float, float],
+        ego_reach: float,
+        headway_s: float = 0.0,
+    ):
+        """A collision checker of the obstacles present at ``time_step`` as a present-only
+        predictor sees them (module docstring): boxes at steps ``time_step + 1`` …
+        ``time_step + n_steps``, reaching back ``headway_s`` of the obstacle's speed by the last.
+        ``ego_reach``: how far [m] the ego can get over the horizon; obstacles that cannot come
+        within it are left out."""
+        pycrcc = self._pycrcc
+        checker = pycrcc.CollisionChecker()
+        rows = table.present(time_step)
+        if not len(rows):
+            return checker
+        x0, y0 = table.x[rows, time_step], table.y[rows, time_step]
+        h0, v0 = table.heading[rows, time_step], np.nan_to_num(table.v[rows, time_step])
+        horizon = n_steps * dt
+        dist = np.hypot(x0 - ego_xy[0], y0 - ego_xy[1])
+        reach = ego_reach + np.abs(v0) * (horizon + headway_s) + _PREDICTION_MARGIN_M
+        t = np.arange(1, n_steps + 1) * dt
+        ramp = t / horizon
+        for j in np.flatnonzero(dist < reach):
+            k = int(rows[j])
+            if table.static[k]:
+                checker.add_collision_object(self._obstacle_object(table, k))
+                continue
+            behind = abs(float(v0[j])) * headway_s * ramp  # the headway zone's length
+            # the box's centre moves back by half the zone, its half length grows by as much
+            xs, ys = constant_velocity_positions(x0[j], y0[j], v0[j], h0[j], t)
+            xs, ys = xs - np.cos(h0[j]) * behind / 2.0, ys - np.sin(h0[j]) * behind / 2.0
+            tvo = pycrcc.TimeVariantCollisionObject(int(time_step) + 1)
+            hl, hw, h = table.length[k] / 2.0, table.width[k] / 2.0, float(h0[j])
+            for xi, yi, bi in zip(xs.tolist(), ys.tolist(), behind.tolist(), strict=True):
+                tvo.append_obstacle(pycrcc.RectOBB(hl + bi / 2.0, hw, h, xi, yi))
+            checker.add_collision_object(tvo)
+        return checker
+
+    def hits_obstacle(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray, start_step: int):
+        """Whether the ego's boxes (vehicle centres from ``start_step``) overlap a logged
+        obstacle: the check of an executed tick when candidates were checked against a
+        prediction."""
+        return bool(self.obstacles.collide(self.ego_object(x, y, heading, start_step)))
+
     @staticmethod
     def _road_boundary(scenario: Scenario):
         """``(boundary, None)``, or ``(None, reason)`` for a map the drivability checker cannot
@@ -106,11 +174,14 @@ class CollisionWorld:
         heading: np.ndarray,
         start_step: int,
         boundary_from: int = 0,
+        obstacles=None,
     ) -> bool:
         """Whether the trajectory hits an obstacle or leaves the road (boundary contact); the
-        road boundary is checked from its ``boundary_from``-th state on (see ``on_road``)."""
+        road boundary is checked from its ``boundary_from``-th state on (see ``on_road``).
+        ``obstacles``: a checker to use instead of the logged occupancies (a prediction,
+        ``constant_velocity_obstacles``)."""
         tvo = self.ego_object(x, y, heading, start_step)
-        if self.obstacles.collide(tvo):
+        if (self.obstacles if obstacles is None else obstacles).collide(tvo):
             return True
         if self.boundary is None or boundary_from >= len(x):
             return False

@@ -18,6 +18,11 @@ Design, per planning step:
    for the shared sample pool; every style's cost is ``C @ w_style`` (numpy, all styles at once).
 4. For each style, check candidates in its cost order for collisions (obstacle occupancies over the
    horizon and the road boundary) and take the first free one. Results of checks are shared.
+   The occupancies are the logged futures (``prediction="log"``, the default: the planner knows
+   where every obstacle will be) or, with ``prediction="constant-velocity"``, every present
+   obstacle moved on at its current speed and heading — what the prompt's agent list tells a
+   model, so the labels ask nothing the model cannot know (``planner.collision``;
+   ``planner.rollout`` then checks each executed tick against the log).
 Positions of planning problems are vehicle centres; frenetix works on the rear axle, so states are
 shifted by the centre-to-rear-axle distance on the way in and out.
 """
@@ -32,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from stylevla.constants import EGO_LENGTH, EGO_WIDTH
+from stylevla.constants import EGO_LENGTH, EGO_WIDTH, OBSTACLE_PREDICTIONS
 from stylevla.kinematics import wrap_angle
 from stylevla.planner.collision import CollisionWorld
 from stylevla.scenarios.load import REF_SPACING, STEP_DT, EgoState, Episode
@@ -90,9 +95,22 @@ class PlannerConfig:
     obstacle_cost_radius: float = 50.0
     occlusion: bool = True
     road_boundary: bool = True
+    #: Obstacle futures the candidates are checked against (``constants.OBSTACLE_PREDICTIONS``):
+    #: "log", the recorded occupancies, or "constant-velocity", the present moved on (module
+    #: docstring).
+    prediction: str = "log"
+    #: With the constant-velocity prediction, the headway [s] each moving obstacle's predicted
+    #: box reaches back by the horizon's end (``planner.collision``): without one the planner
+    #: tailgates into cars that brake.
+    prediction_headway_s: float = 1.0
     vehicle: VehicleParams = field(default_factory=VehicleParams)
 
     def __post_init__(self) -> None:
+        if self.prediction not in OBSTACLE_PREDICTIONS:
+            choices = ", ".join(OBSTACLE_PREDICTIONS)
+            raise ValueError(f"unknown prediction {self.prediction!r}; choose from {choices}")
+        if self.prediction_headway_s < 0:
+            raise ValueError(f"prediction_headway_s must be >= 0, got {self.prediction_headway_s}")
         if self.velocities is not None and self.velocities < 2:
             raise ValueError(f"velocities must be >= 2 per end time, got {self.velocities}")
         if self.n_end_times < 2:
@@ -406,6 +424,18 @@ class FrenetStylePlanner:
         free: dict[int, bool] = {}
         # an ego that starts partly off the road must get back onto it within a second
         boundary_from = 0 if self.world.on_road(state.x, state.y, state.heading) else OFF_ROAD_STEPS
+        predicted = None
+        if cfg.prediction == "constant-velocity":
+            reach = float(np.hypot(gx[:, -1] - state.x, gy[:, -1] - state.y).max())
+            predicted = self.world.constant_velocity_obstacles(
+                table,
+                state.time_step,
+                cfg.n_steps,
+                STEP_DT,
+                (state.x, state.y),
+                reach,
+                cfg.prediction_headway_s,
+            )
         choices: dict[str, int | None] = {}
         trajectories: dict[str, Trajectory | None] = {}
         for k, style in enumerate(styles):
@@ -414,7 +444,12 @@ class FrenetStylePlanner:
                 i = int(i)
                 if i not in free:
                     free[i] = not self.world.collides(
-                        gx[i, 1:], gy[i, 1:], gh[i, 1:], state.time_step + 1, boundary_from
+                        gx[i, 1:],
+                        gy[i, 1:],
+                        gh[i, 1:],
+                        state.time_step + 1,
+                        boundary_from,
+                        obstacles=predicted,
                     )
                 if free[i]:
                     choice = i

@@ -5,7 +5,11 @@ from its own state and then follows its own chosen trajectory for 0.5 s. Styles 
 identical (they chose the same trajectory so far) share one planning step, which plans all styles
 from that state anyway: the other styles' choices are the counterfactual futures stored with each
 instance. An episode ends at the goal, at the end of the obstacle data, when no candidate is
-collision-free ("collision") or none is kinematically feasible ("no_feasible"). With
+collision-free ("collision") or none is kinematically feasible ("no_feasible"). A planner that
+checks its candidates against a prediction (``PlannerConfig.prediction="constant-velocity"``)
+can choose a trajectory the logged obstacles run into: each executed tick is then checked
+against the log, and a tick that overlaps an obstacle ends the style's rollout ("collided"; the
+planning step it came from is still handed on, its label being what the planner chose). With
 ``perturb`` (``planner.recovery``: a recovery rollout) each style's executed tick and the state it
 reaches are handed to ``perturb[style]`` first, and the next tick is planned from what it
 returns; styles then rarely share a step. The rollout
@@ -18,6 +22,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
+
+import numpy as np
 
 from stylevla.planner.frenet import FrenetStylePlanner, PlannerConfig, StepResult
 from stylevla.scenarios.load import EgoState, Episode
@@ -123,6 +129,9 @@ def rollout_episode(
                 end = traj.state_at(REPLAN_STEPS, state.time_step + REPLAN_STEPS)
                 if perturb is not None:
                     tick, end = perturb[s].apply(tick, end)
+                if planner.config.prediction != "log" and _hits_logged(planner, tick, end):
+                    _finish(track, "collided")
+                    continue
                 track.executed.extend(tick)
                 track.state = end
     for s in styles:
@@ -135,6 +144,17 @@ def rollout_episode(
         )
         for s in styles
     ]
+
+
+def _hits_logged(planner: FrenetStylePlanner, tick: list[EgoState], end: EgoState) -> bool:
+    """Whether the tick's states after the planning state overlap a logged obstacle."""
+    moved = [*tick[1:], end]
+    return planner.world.hits_obstacle(
+        np.array([s.x for s in moved]),
+        np.array([s.y for s in moved]),
+        np.array([s.heading for s in moved]),
+        tick[0].time_step + 1,
+    )
 
 
 def _finish(track: _Track, reason: str) -> None:
