@@ -1178,6 +1178,7 @@ def drive(
     from rich.markup import escape
 
     from stylevla.drive.loop import DriveConfig
+    from stylevla.drive.policy import PLANNER_PREFIX
     from stylevla.drive.run import DriveError
     from stylevla.drive.run import drive as drive_run
     from stylevla.styles import STYLES, parse_styles
@@ -1197,8 +1198,8 @@ def drive(
         planner_prediction=planner_prediction,
         planner_prediction_headway_s=planner_prediction_headway,
     )
-    if planner_prediction != "log" and not model.startswith("planner:"):
-        raise click.UsageError("--planner-prediction applies to planner: models only")
+    if planner_prediction != "log" and not model.startswith(f"{PLANNER_PREFIX}:"):
+        raise click.UsageError(f"--planner-prediction applies to {PLANNER_PREFIX}: models only")
     options = {"base_url": base_url, "api_key_env": api_key_env}
     for key, value in (
         ("temperature", temperature),

@@ -48,8 +48,8 @@ import torch
 from torch import Tensor
 
 from stylevla.compact.prompt_inputs import agent_slots
-from stylevla.constants import EGO_LENGTH, EGO_WIDTH
-from stylevla.kinematics import FUTURE_DT
+from stylevla.constants import EGO_LENGTH, EGO_WIDTH, FUTURE_DT
+from stylevla.kinematics import constant_velocity_positions
 
 #: Intrusion (m) up to which the term is squared, linear beyond.
 HUBER_M = 1.0
@@ -66,9 +66,10 @@ def intrusions(answer: Tensor, states: Tensor) -> Tensor:
     present, ax, ay, av, ac, as_, al, aw = (slots[..., i, None] for i in range(8))
     steps = answer.shape[1]
     t = FUTURE_DT * torch.arange(1, steps + 1, dtype=answer.dtype, device=answer.device)
-    # the ego's centre at each mark relative to each agent's centre then: (B, A, T)
-    dx = answer[:, None, :, 0] - (ax + av * ac * t)
-    dy = answer[:, None, :, 1] - (ay + av * as_ * t)
+    # each agent's centre at each mark (the planner's prediction, ``kinematics``): (B, A, T)
+    cx, cy = constant_velocity_positions(ax, ay, av, torch.atan2(as_, ac), t)
+    # the ego's centre at each mark relative to it
+    dx, dy = answer[:, None, :, 0] - cx, answer[:, None, :, 1] - cy
     along = dx * ac + dy * as_  # in the agent's frame
     across = -dx * as_ + dy * ac
     depth = along + 0.5 * (al + EGO_LENGTH)  # the ego's front past the agent's rear
@@ -86,10 +87,10 @@ def clearance_penalty(answer: Tensor, states: Tensor) -> Tensor:
     return huber.sum(dim=(1, 2))
 
 
-def overlap_share(answer: Tensor, states: Tensor, tol_m: float = 0.0) -> float:
-    """Share of the answers intruding more than ``tol_m`` into any counted agent moved on at
-    constant velocity, at some 2 Hz mark."""
+def overlap_share(answer: Tensor, states: Tensor) -> float:
+    """Share of the answers intruding into any counted agent moved on at constant velocity, at
+    some 2 Hz mark."""
     if len(answer) == 0:
         return float("nan")
-    hit = (intrusions(answer, states) > tol_m).flatten(1).any(dim=1)
+    hit = (intrusions(answer, states) > 0.0).flatten(1).any(dim=1)
     return float(hit.float().mean())
