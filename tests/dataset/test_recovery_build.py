@@ -18,14 +18,19 @@ from stylevla.dataset.store import DatasetStore
 from ..conftest import write_straight_road
 
 FAST = BuildConfig(samples=100, occlusion=False)
-#: sha256 of the shard's content (``_content_sha``: its Arrow schema and rows) and of filter.json
-#: that ``build_dataset([road], out, FAST, workers=0)`` wrote for
-#: ``write_straight_road(heading=0, ego_v=8, lanes=1)`` before recovery rollouts existed
-#: (commit 18c5fa9). The shard's content, not its bytes: a Parquet file names the pyarrow that
-#: wrote it (``created_by``), so its bytes change with the library, not with the build.
-#: Regenerate (only after a deliberate change of what a build writes, with a new BUILD_VERSION)
-#: by running that build and hashing as below.
-GOLDEN_SHARD = "f03f86a0f3773166df46333702e80888b12932d38a1884aa5fafeb6bdfea1c75"
+#: sha256 of the shard's content (``_content_sha``: its Arrow schema and rows, floats rounded to
+#: ``DECIMALS``) and of filter.json that ``build_dataset([road], out, FAST, workers=0)`` writes for
+#: ``write_straight_road(heading=0, ego_v=8, lanes=1)``, as it wrote before recovery rollouts
+#: existed (commit 18c5fa9). The shard's content, not its bytes: a Parquet file names the pyarrow
+#: that wrote it (``created_by``). Rounded: the unrounded rows of the same code differed between
+#: two machines of this project (the first golden, taken on another VM, failed on an AMD EPYC with
+#: AVX-512, numpy 2.4.6, scipy 1.17.1, scikit-learn 1.9.1, while commit 18c5fa9 checked out
+#: there wrote exactly what today's code writes): the last bits of the floats are the machine's,
+#: what the build writes is ours. Regenerate (only after a deliberate change of what a build
+#: writes, with a new BUILD_VERSION) by running that build and hashing as below.
+GOLDEN_SHARD = "ab5edca8acad7debdbd86249f88700989fc4e8bfbb4f6554df8940891995d259"
+#: decimals the shard's floats are rounded to before hashing (1 µm, 1e-6 m/s)
+DECIMALS = 6
 GOLDEN_FILTER = "76f41681526c3f49bd31161f2ec18d6d6e7c1311a816b5c645fc4a8d951d8b83"
 
 
@@ -33,12 +38,26 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _rounded(value):
+    """``value`` with every float rounded to ``DECIMALS`` (nested lists and dicts; -0.0 as 0.0)."""
+    if isinstance(value, float):
+        return round(value, DECIMALS) + 0.0
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    return value
+
+
 def _content_sha(shard: Path) -> str:
     """sha256 of a shard's schema (names and types) and rows, as JSON: what the build wrote,
     independent of the Parquet writer's version string."""
     table = pq.read_table(shard)
     text = json.dumps(
-        {"schema": [[f.name, str(f.type)] for f in table.schema], "rows": table.to_pylist()},
+        {
+            "schema": [[f.name, str(f.type)] for f in table.schema],
+            "rows": _rounded(table.to_pylist()),
+        },
         sort_keys=True,
         default=repr,
     )
