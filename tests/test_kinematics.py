@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from stylevla.kinematics import consistency_errors, extrapolate_positions
+from stylevla.kinematics import consistency_errors, extrapolate_positions, headway_zone
 
 
 def test_extrapolation_is_the_papers_equation():
@@ -73,3 +73,15 @@ def test_ctrv_arc_is_the_same_in_numpy_and_torch_and_a_line_without_turning():
         np.testing.assert_allclose([tx.numpy(), ty.numpy(), th.numpy()], [x, y, h], atol=1e-5)
     x, y, h = ctrv_arc(np.full(6, 8.0), np.zeros(6), t)
     np.testing.assert_allclose(x, 8.0 * t) and np.testing.assert_allclose(y, 0.0)
+
+
+def test_headway_zone_grows_from_nothing_to_the_whole_headway_the_same_in_numpy_and_torch():
+    import torch
+
+    t = 0.5 * np.arange(1, 7)
+    zone = headway_zone(-8.0, 1.5, t, 3.0)  # the speed's sign does not matter
+    np.testing.assert_allclose(zone, 8.0 * 1.5 * t / 3.0)
+    assert zone[-1] == pytest.approx(12.0)
+    assert headway_zone(8.0, 0.0, t, 3.0).tolist() == [0.0] * 6
+    zt = headway_zone(torch.tensor([[-8.0]], dtype=torch.float64), 1.5, torch.from_numpy(t), 3.0)
+    np.testing.assert_allclose(zt.numpy()[0], zone)

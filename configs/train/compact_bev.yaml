@@ -19,6 +19,7 @@ brake_repeat: 1           # draw answers braking harder than brake_decel this of
 route_features: false     # read the Route Ahead section (target speed, route): needs `export --route`
 brake_decel: 2.0
 clearance_weight: 0.0     # BEV: intrusion into the listed cars ahead moved on at constant velocity (docs/compact.md)
+clearance_headway_s: 0.0  # with it: the headway behind those cars it also keeps free (the CV planner's --prediction-headway)
 lr: 2.0e-3
 w_lr: 1.0e-2
 weight_decay: 1.0e-4

@@ -139,6 +139,15 @@ def constant_velocity_positions(x: Any, y: Any, v: Any, heading: Any, t: Any) ->
     return x + v * cos(heading) * t, y + v * sin(heading) * t
 
 
+def headway_zone(v: Any, headway_s: float, t: Any, horizon: float) -> Any:
+    """Length [m] of the headway zone behind a road user moving at ``v`` at times ``t`` of a
+    prediction over ``horizon`` [s]: ``|v| * headway_s * t / horizon`` (broadcasting) —
+    nothing at the start, the whole headway at the horizon's end. The one formula of the
+    planner's constant-velocity prediction (``planner.collision``) and the compact model's
+    clearance term (``compact.clearance``), so the term asks for the gap the labels keep."""
+    return abs(v) * headway_s * (t / horizon)
+
+
 def constant_velocity(state: np.ndarray, steps: int, dt: float = FUTURE_DT) -> np.ndarray:
     """(T, 5) ``[x, y, v, a, heading]`` from ``state``: the current speed kept along the
     heading (a = 0)."""

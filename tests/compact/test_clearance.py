@@ -65,6 +65,26 @@ def test_a_car_ahead_at_the_same_speed_and_one_in_the_next_lane_are_clear():
     assert depth[5] == pytest.approx(6.0 - (8.0 - 0.5 * 4.5 - 0.5 * EGO_LENGTH), abs=1e-4)
 
 
+def test_a_headway_asks_for_the_gap_behind_a_car_at_the_same_speed():
+    """With the constant-velocity planner's headway the zone behind the car grows to its speed
+    times the headway by the horizon: a 3 m gap kept at 10 m/s is clear without it, and
+    intrudes with 1 s from the mark where the zone outgrows the gap."""
+    x0 = EGO_LENGTH + 3.0
+    same_speed = _states({"x": x0, "y": 0.0, "v": 10.0, "heading": 0.0})
+    answer = _answer(10.0 * TIMES)
+    assert float(clearance_penalty(answer, same_speed, headway_s=0.0)[0]) == 0.0
+    gap = x0 - 0.5 * (4.5 + EGO_LENGTH)
+    zone = 10.0 * 1.0 * TIMES / 3.0  # kinematics.headway_zone
+    expected = np.where(zone > gap, zone - gap, 0.0)
+    depth = intrusions(answer, same_speed, headway_s=1.0)[0, 0].numpy()
+    np.testing.assert_allclose(depth, expected, atol=0.01)  # the prompt writes 2 decimals
+    assert expected[0] == 0.0 and expected[-1] > 6.0
+    assert float(clearance_penalty(answer, same_speed, headway_s=1.0)[0]) > 0.0
+    # a stopped car has no zone: the headway changes nothing there
+    stopped = _states({"x": 20.0, "y": 0.0, "v": 0.0, "heading": 0.0})
+    assert torch.equal(intrusions(answer, stopped, 1.0), intrusions(answer, stopped, 0.0))
+
+
 def test_cars_behind_and_oncoming_are_not_counted():
     """Moved on at constant velocity they run into the ego; no answer of the ego's causes it."""
     behind = _states({"x": -8.0, "y": 0.0, "v": 20.0, "heading": 0.0})

@@ -30,6 +30,12 @@ never sees "this answer overlaps that car"; this term says it, on the model's ow
   skips the ``length + EGO_LENGTH`` ≈ 9 m window only when closing faster than 18 m/s), and its
   gradient only moves the answer back along the agent's way: it asks for braking, not for a
   swerve;
+- with a headway (``headway_s`` > 0, ``CompactConfig.clearance_headway_s``) each agent's box
+  reaches back behind it by ``kinematics.headway_zone`` — its speed times the headway times
+  t / horizon, the zone the constant-velocity planner keeps free (``build --prediction
+  constant-velocity --prediction-headway``) — so on that planner's labels the term asks for the
+  gap the labels keep, not only for no contact. The intrusion is then measured from the zone's
+  rear end;
 - squared up to ``HUBER_M`` and linear beyond (a Huber form: an answer deep inside a car is
   pushed back with a bounded gradient), summed over agents and marks: one number per sample.
 
@@ -49,7 +55,7 @@ from torch import Tensor
 
 from stylevla.compact.prompt_inputs import agent_slots
 from stylevla.constants import EGO_LENGTH, EGO_WIDTH, FUTURE_DT
-from stylevla.kinematics import constant_velocity_positions
+from stylevla.kinematics import constant_velocity_positions, headway_zone
 
 #: Intrusion (m) up to which the term is squared, linear beyond.
 HUBER_M = 1.0
@@ -57,11 +63,11 @@ HUBER_M = 1.0
 SAME_WAY_RAD = math.pi / 4
 
 
-def intrusions(answer: Tensor, states: Tensor) -> Tensor:
+def intrusions(answer: Tensor, states: Tensor, headway_s: float = 0.0) -> Tensor:
     """(B, MAX_AGENTS, T) intrusion (m, >= 0) of each answer state (``answer`` (B, T, 5)
     physical ``[x, y, v, a, heading]`` at 0.5 s, 1.0 s, ...) into each listed agent ahead and
-    driving the ego's way, moved on at constant velocity (module docstring); 0 for other and
-    empty slots."""
+    driving the ego's way, moved on at constant velocity, its box reaching back by the
+    ``headway_s`` zone (module docstring); 0 for other and empty slots."""
     slots = agent_slots(states.to(answer.dtype))
     present, ax, ay, av, ac, as_, al, aw = (slots[..., i, None] for i in range(8))
     steps = answer.shape[1]
@@ -72,17 +78,20 @@ def intrusions(answer: Tensor, states: Tensor) -> Tensor:
     dx, dy = answer[:, None, :, 0] - cx, answer[:, None, :, 1] - cy
     along = dx * ac + dy * as_  # in the agent's frame
     across = -dx * as_ + dy * ac
-    depth = along + 0.5 * (al + EGO_LENGTH)  # the ego's front past the agent's rear
-    inside = (depth > 0.0) & (depth < al + EGO_LENGTH) & (across.abs() < 0.5 * (aw + EGO_WIDTH))
+    behind = headway_zone(av, headway_s, t, steps * FUTURE_DT)  # (B, A, T); 0 without
+    depth = along + 0.5 * (al + EGO_LENGTH) + behind  # the ego's front past the zone's rear
+    inside = (
+        (depth > 0.0) & (depth < al + EGO_LENGTH + behind) & (across.abs() < 0.5 * (aw + EGO_WIDTH))
+    )
     intrusion = depth * inside
     ahead = (present > 0.5) & (ax > 0.0) & (ac > math.cos(SAME_WAY_RAD))
     return intrusion * ahead
 
 
-def clearance_penalty(answer: Tensor, states: Tensor) -> Tensor:
-    """(B,) the clearance term per sample: intrusions squared up to ``HUBER_M``, linear beyond,
-    summed over agents and marks (module docstring)."""
-    depth = intrusions(answer, states)
+def clearance_penalty(answer: Tensor, states: Tensor, headway_s: float = 0.0) -> Tensor:
+    """(B,) the clearance term per sample: intrusions (into the ``headway_s`` zones too) squared
+    up to ``HUBER_M``, linear beyond, summed over agents and marks (module docstring)."""
+    depth = intrusions(answer, states, headway_s)
     huber = torch.where(depth <= HUBER_M, depth**2, HUBER_M * (2.0 * depth - HUBER_M))
     return huber.sum(dim=(1, 2))
 

@@ -27,7 +27,8 @@ Design:
 - ``clearance_weight``: that times the batch mean of ``clearance.clearance_penalty`` (the
   answer's intrusion into the listed cars ahead, moved on at constant velocity) joins PIKC in
   the regression's total, under the same learned precision (logged as ``loss_clearance``; 0 by
-  default). Added beside the hybrid loss instead (weight 0.2, squared throughout), it drove
+  default); ``clearance_headway_s`` extends each of those cars' boxes back by that headway
+  (the constant-velocity planner's ``--prediction-headway``; 0 by default). Added beside the hybrid loss instead (weight 0.2, squared throughout), it drove
   the regression's learned log-variance to 2.8 where it ends at −0.9 without it (validation
   ADE 3.75 m: the answers stopped short of every car, the regression weighed down to 6 %);
   ``val_overlap`` each epoch is the share of validation answers with any intrusion
@@ -162,6 +163,9 @@ class CompactConfig:
     #: weight of the clearance term (``compact.clearance``): the answer's intrusion into the
     #: listed cars ahead moved on at constant velocity, in the regression's total beside PIKC
     clearance_weight: float = 0.0
+    #: the headway [s] behind each of those cars that the term also keeps free
+    #: (``clearance.intrusions``): the constant-velocity planner's ``--prediction-headway``
+    clearance_headway_s: float = 0.0
     #: the residual normaliser's statistics per (step, component), or per component pooled
     #: over the steps (errors then weigh the same in metres at every step)
     normalize_per_step: bool = True
@@ -198,6 +202,8 @@ class CompactConfig:
             )
         if not (self.clearance_weight >= 0.0 and math.isfinite(self.clearance_weight)):
             raise ValueError(f"clearance_weight must be >= 0, got {self.clearance_weight}")
+        if not (self.clearance_headway_s >= 0.0 and math.isfinite(self.clearance_headway_s)):
+            raise ValueError(f"clearance_headway_s must be >= 0, got {self.clearance_headway_s}")
         if not 0.0 <= self.style_other_share <= 1.0:
             raise ValueError(f"style_other_share must be in [0, 1], got {self.style_other_share}")
         if self.style_targets not in ("all", "own"):
@@ -730,7 +736,8 @@ def train_compact(
             if model.config.decoder != "states":  # the loss reads normalised residual states
                 pred = norm.normalize(phys - rows.prior).float()
             clearance = (
-                cfg.clearance_weight * clearance_penalty(phys, rows.states).mean()
+                cfg.clearance_weight
+                * clearance_penalty(phys, rows.states, cfg.clearance_headway_s).mean()
                 if cfg.clearance_weight > 0
                 else None
             )

@@ -31,7 +31,7 @@ import warnings
 import numpy as np
 from commonroad.scenario.scenario import Scenario
 
-from stylevla.kinematics import constant_velocity_positions
+from stylevla.kinematics import constant_velocity_positions, headway_zone
 from stylevla.scenarios.load import ObstacleTable
 
 #: Reach [m] added to both movers' distances when choosing which obstacles a constant-velocity
@@ -120,13 +120,12 @@ class CollisionWorld:
         dist = np.hypot(x0 - ego_xy[0], y0 - ego_xy[1])
         reach = ego_reach + np.abs(v0) * (horizon + headway_s) + _PREDICTION_MARGIN_M
         t = np.arange(1, n_steps + 1) * dt
-        ramp = t / horizon
         for j in np.flatnonzero(dist < reach):
             k = int(rows[j])
             if table.static[k]:
                 checker.add_collision_object(self._obstacle_object(table, k))
                 continue
-            behind = abs(float(v0[j])) * headway_s * ramp  # the headway zone's length
+            behind = headway_zone(float(v0[j]), headway_s, t, horizon)
             # the box's centre moves back by half the zone, its half length grows by as much
             xs, ys = constant_velocity_positions(x0[j], y0[j], v0[j], h0[j], t)
             xs, ys = xs - np.cos(h0[j]) * behind / 2.0, ys - np.sin(h0[j]) * behind / 2.0
