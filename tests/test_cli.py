@@ -22,6 +22,7 @@ def test_build_stats_and_filter(tmp_path):
         "build", "synthetic:2:7", "bundled", "--out", str(out), "--workers", "2", "--samples", "100"
     )
     assert "done: 5 scenarios planned" in res.stdout
+    assert "failures: none" in res.stdout and not (out / "failures.jsonl").exists()
     assert (out / "filter.json").exists() and (out / "manifest.json").exists()
     assert len(list((out / "synthetic").glob("*.xml"))) == 2
     stats = _run("stats", str(out)).stdout

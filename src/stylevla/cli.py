@@ -254,7 +254,8 @@ def _build_limits() -> tuple[float, float]:
     help="Let MODEL (compact:RUN_DIR, hf:, openai:, baseline:...) drive the recovery rollouts "
     "instead of the noise, the planner labelling every state it reaches and taking over a tick "
     "the model would crash or leave the road in (DAgger; docs/dataset.md). Repeatable: "
-    "rollout k is driven by the k-th (cycling), e.g. every DAgger iteration's model so far.",
+    "rollout k is driven by the k-th (cycling), e.g. every DAgger iteration's model so far; "
+    "'noise' gives that rollout DART's noise instead (DAgger on top of DART's rollouts).",
 )
 @click.option(
     "--recovery-view",
@@ -340,7 +341,7 @@ def build(
     except ValueError as exc:
         raise click.UsageError(str(exc)) from exc
     drivers = None
-    if recovery_drivers:  # the model-driven rollouts (DAgger) of the drive layer
+    if config.model_drivers():  # the model-driven rollouts (DAgger) of the drive layer
         from stylevla.drive.dagger import MODEL_DRIVERS as drivers
     workers = (os.cpu_count() or 1) if workers is None else workers
     counts = {"instances": 0}
@@ -439,10 +440,9 @@ def build(
         console.print(f"  of them from recovery rollouts: {summary.recovery_instances}")
     for style, info in summary.filter_summary.items():
         console.print(f"  {style}: kept {info['kept']}/{info['n']} ({info['kept_pct']:.1f} %)")
-    say(
-        console,
-        f"failures: {escape(str(out / 'failures.jsonl'))} · stats: stylevla stats {escape(str(out))}",
-    )
+    failures = out / "failures.jsonl"  # written only where a file failed, now or before
+    failed_at = escape(str(failures)) if failures.exists() else "none"
+    say(console, f"failures: {failed_at} · stats: stylevla stats {escape(str(out))}")
     real_failures = [r for _, r in summary.failed if not r.startswith("duplicate:")]
     if summary.done == 0 and summary.skipped_existing == 0 and real_failures:
         say(

@@ -143,3 +143,44 @@ def test_planning_ahead_is_kept_for_the_rollout_and_a_state_it_cannot_plan_from_
     # turned against the road: frenetix refuses to start from it; the model's tick then fails
     turned = replace(curved.initial, heading=float(wrap_angle(curved.initial.heading + 3.0)))
     assert planner.plan_ahead(turned, ("default",)) is None
+
+
+def test_noise_rollouts_beside_a_model_driven_one_are_those_of_a_dart_build(tmp_path):
+    """``--recovery-driver noise``: DAgger on top of DART's data in one folder, the noise
+    rollouts row for row those of a build without drivers."""
+    import pyarrow.parquet as pq
+
+    from stylevla.dataset.build import NOISE_DRIVER
+
+    base = dict(styles=("default",), samples=100, occlusion=False)
+    dart = build_dataset(["synthetic:1:3"], tmp_path / "dart", BuildConfig(**base, recovery=1))
+    mixed_config = BuildConfig(
+        **base, recovery=2, recovery_drivers=(NOISE_DRIVER, "baseline:constant-velocity")
+    )
+    assert mixed_config.model_drivers() == ("baseline:constant-velocity",)
+    with pytest.raises(BuildError, match="no drivers given"):  # a model still needs its drivers
+        build_dataset(["synthetic:1:3"], tmp_path / "nodrivers", mixed_config)
+    mixed = build_dataset(
+        ["synthetic:1:3"], tmp_path / "mixed", mixed_config, workers=0, drivers=MODEL_DRIVERS
+    )
+    assert mixed.recovery_instances > dart.recovery_instances > 0
+
+    def rows(folder):
+        (shard,) = (tmp_path / folder / "instances").glob("*.parquet")
+        return {r["instance_id"]: r for r in pq.read_table(shard).to_pylist()}
+
+    dart_rows, mixed_rows = rows("dart"), rows("mixed")
+    driven = {i for i in mixed_rows if i.endswith("-r2")}
+    assert driven and not any(i.endswith("-r2") for i in dart_rows)
+    assert {i: mixed_rows[i] for i in mixed_rows if i not in driven} == dart_rows
+    manifest = json.loads((tmp_path / "mixed" / "manifest.json").read_text())
+    (entry,) = manifest["scenarios"].values()
+    by_k = {e["recovery"]: e for e in entry["episodes"] if e.get("recovery")}
+    assert by_k[1]["driver"] == NOISE_DRIVER and "model_ticks" not in by_k[1]
+    assert by_k[2]["driver"] == "baseline:constant-velocity" and by_k[2]["model_ticks"] > 0
+    # a noise-only list needs no drivers at all
+    build_dataset(
+        ["synthetic:1:3"],
+        tmp_path / "noise",
+        BuildConfig(**base, recovery=1, recovery_drivers=(NOISE_DRIVER,)),
+    )

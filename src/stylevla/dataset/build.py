@@ -66,6 +66,11 @@ BUNDLED = "bundled"
 #: K > 0 is recorded in the manifest's config, so a folder resumes only with the same K (another
 #: K is refused as other settings) and a K = 0 folder never gets recovery rows mixed in.
 BUILD_VERSION = 5
+#: The recovery "driver" that is no model: the rollout's executed ticks get DART's seeded noise
+#: (``planner.recovery``), as in a build without drivers, so ``--recovery-driver noise`` mixes
+#: noise rollouts and model-driven ones in one folder (DAgger on top of DART's data); rollout k's
+#: noise is that of rollout k of a driverless build with the same seed.
+NOISE_DRIVER = "noise"
 #: Default wall-clock limit per scenario file [s] and memory cap per worker process [GiB]. The
 #: slowest real files of the corpus take about a minute on a loaded 2-core machine; a worker
 #: holds about 250 MB.
@@ -132,10 +137,16 @@ class BuildConfig:
     #: Models that drive the recovery rollouts instead of the noise (DAgger: the model drives,
     #: the planner labels every state; ``RecoveryDrivers``), as evaluation model specs
     #: (``compact:RUN_DIR``, ...): rollout k is driven by driver (k - 1) mod n, so the drivers of
-    #: successive DAgger iterations collect into one folder. Empty: DART noise.
+    #: successive DAgger iterations collect into one folder; ``NOISE_DRIVER`` ("noise") in the
+    #: list makes its rollouts DART's. Empty: DART noise for all.
     recovery_drivers: tuple[str, ...] = ()
     #: The view the recovery drivers are shown (bev or fpv).
     recovery_view: str = "bev"
+
+    def model_drivers(self) -> tuple[str, ...]:
+        """The recovery drivers that are models (``recovery_drivers`` without ``NOISE_DRIVER``),
+        in order, each once."""
+        return tuple(dict.fromkeys(d for d in self.recovery_drivers if d != NOISE_DRIVER))
 
     def __post_init__(self) -> None:
         self.planner_config()  # a bad sampling grid fails here, not in every worker
@@ -431,7 +442,8 @@ def run_scenario(
     Each planning problem is rolled out clean for every style, then ``config.recovery`` times
     with noise (``planner.recovery``; rollout k's seed is ``recovery_seed(config.seed, scenario
     id, problem id, k)``) or, with ``config.recovery_drivers``, driven by driver (k - 1) mod n
-    through ``drivers`` (``RecoveryDrivers``; the rollout's seed picks its commands), each with
+    through ``drivers`` (``RecoveryDrivers``; the rollout's seed picks its commands; a
+    ``NOISE_DRIVER`` entry keeps that rollout's noise), each with
     a fresh planner as the clean one. The recovery rollouts' episode summaries carry
     ``recovery`` (k) and ``recovery_seed``; a driven one also the model's ticks and the
     interventions (``drive.dagger.ModelDriver.summary``)."""
@@ -466,14 +478,17 @@ def run_scenario(
                     else None
                 )
                 executors, planner, resources_ = None, None, None
-                if k and config.recovery_drivers:
+                spec = (
+                    config.recovery_drivers[(k - 1) % len(config.recovery_drivers)]
+                    if k and config.recovery_drivers
+                    else NOISE_DRIVER
+                )
+                if spec != NOISE_DRIVER:
                     if drivers is None:
                         raise ValueError("a recovery driver is named but no drivers were given")
                     executors, planner, resources_ = drivers(
-                        episode,
-                        config.recovery_drivers[(k - 1) % len(config.recovery_drivers)],
-                        config.recovery_view, config.styles, planner_config, seed,
-                    )  # fmt: skip
+                        episode, spec, config.recovery_view, config.styles, planner_config, seed
+                    )
                 try:
                     ep_rows, summaries = rollout_rows(
                         episode, planner_config, config.styles, planner,
@@ -484,6 +499,8 @@ def run_scenario(
                         resources_.close()
                 rows.extend(ep_rows)
                 tag = {"recovery": k, "recovery_seed": seed} if k else {}
+                if k and config.recovery_drivers and executors is None:
+                    tag["driver"] = NOISE_DRIVER  # beside driven rollouts: say which is noise
                 outcome.episodes.extend(
                     {**asdict(s), **tag, **(executors[s.style].summary() if executors else {})}
                     for s in summaries
@@ -713,7 +730,7 @@ def build_dataset(
     if not usable:
         reasons = "; ".join(f"{spec}: {reason}" for spec, reason in bad)
         raise BuildError(f"no usable scenarios ({reasons})")
-    for spec in config.recovery_drivers:  # a bad spec stops the build before anything is written
+    for spec in config.model_drivers():  # a bad spec stops the build before anything is written
         if drivers is None:
             raise BuildError(
                 f"--recovery-driver {spec}: no drivers given to build_dataset "
