@@ -43,8 +43,9 @@ never sees "this answer overlaps that car"; this term says it, on the model's ow
 mean to the regression's total beside PIKC (``compact.train``). Measured (``docs/closed_loop.md``,
 "Why the car ahead"): at 0.5 the validation answers running into a car fall from 19.8 % to
 14.6 % at the same ADE, and the closed-loop collisions do not change; with the constant-velocity
-planner's labels and their 1 s headway (``headway_s``) neither (34.3 → 35.8 %, one seed). ``overlap_share`` is the diagnostic beside it: the share of answers
-with any intrusion — of the planner's own answers (the reference) and of a model's.
+planner's labels and their 1 s headway (``headway_s``) neither (34.3 → 35.8 %, one seed).
+``overlap_share`` is the diagnostic beside it: the share of answers with any intrusion — of the
+planner's own answers (the reference) and of a model's.
 """
 
 from __future__ import annotations

@@ -28,7 +28,8 @@ Design:
   answer's intrusion into the listed cars ahead, moved on at constant velocity) joins PIKC in
   the regression's total, under the same learned precision (logged as ``loss_clearance``; 0 by
   default); ``clearance_headway_s`` extends each of those cars' boxes back by that headway
-  (the constant-velocity planner's ``--prediction-headway``; 0 by default). Added beside the hybrid loss instead (weight 0.2, squared throughout), it drove
+  (the constant-velocity planner's ``--prediction-headway``; 0 by default). Added beside the
+  hybrid loss instead (weight 0.2, squared throughout), it drove
   the regression's learned log-variance to 2.8 where it ends at −0.9 without it (validation
   ADE 3.75 m: the answers stopped short of every car, the regression weighed down to 6 %);
   ``val_overlap`` each epoch is the share of validation answers with any intrusion

@@ -143,6 +143,14 @@ class BuildConfig:
     #: The view the recovery drivers are shown (bev or fpv).
     recovery_view: str = "bev"
 
+    def recovery_driver(self, k: int) -> str | None:
+        """What drives rollout ``k``: driver (k - 1) mod n of ``recovery_drivers`` (a model spec
+        or ``NOISE_DRIVER``), None for the clean rollout (k = 0) and in a build without drivers
+        (DART's noise)."""
+        if k == 0 or not self.recovery_drivers:
+            return None
+        return self.recovery_drivers[(k - 1) % len(self.recovery_drivers)]
+
     def model_drivers(self) -> tuple[str, ...]:
         """The recovery drivers that are models (``recovery_drivers`` without ``NOISE_DRIVER``),
         in order, each once."""
@@ -478,12 +486,8 @@ def run_scenario(
                     else None
                 )
                 executors, planner, resources_ = None, None, None
-                spec = (
-                    config.recovery_drivers[(k - 1) % len(config.recovery_drivers)]
-                    if k and config.recovery_drivers
-                    else NOISE_DRIVER
-                )
-                if spec != NOISE_DRIVER:
+                spec = config.recovery_driver(k)
+                if spec not in (None, NOISE_DRIVER):
                     if drivers is None:
                         raise ValueError("a recovery driver is named but no drivers were given")
                     executors, planner, resources_ = drivers(
@@ -499,8 +503,8 @@ def run_scenario(
                         resources_.close()
                 rows.extend(ep_rows)
                 tag = {"recovery": k, "recovery_seed": seed} if k else {}
-                if k and config.recovery_drivers and executors is None:
-                    tag["driver"] = NOISE_DRIVER  # beside driven rollouts: say which is noise
+                if spec == NOISE_DRIVER:  # beside driven rollouts: say which is noise
+                    tag["driver"] = NOISE_DRIVER
                 outcome.episodes.extend(
                     {**asdict(s), **tag, **(executors[s.style].summary() if executors else {})}
                     for s in summaries
